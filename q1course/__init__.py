@@ -1,0 +1,15 @@
+"""Q1 Vision-Control Lab: the camera-to-motor loop of a small robot, one module per stage.
+
+    sim.World --BGR image--> vision.find_target --Target | None--> controller.PController
+        --Twist--> loop (differential drive) --wheel speeds--> sim.World
+
+``analysis`` holds the linear models of this loop (python-control). Import the stage you need,
+e.g. ``from q1course import vision``; only ``sim`` and what uses it load MuJoCo.
+"""
+
+from pathlib import Path
+
+__version__ = "0.1.0"
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+"""The course's ``assets/`` folder (models, images, ground truth); q1course is installed editable."""

@@ -1,0 +1,93 @@
+"""Pinhole camera intrinsics and pixel <-> bearing.
+
+MuJoCo describes a camera by its vertical field of view ``fovy`` (degrees) and the image size;
+pixels are square, so ``fx == fy``. Pixel coordinates are OpenCV's: column ``x`` grows to the
+right, row ``y`` downwards, pixel centres at whole numbers, so the optical axis passes through
+``((width - 1) / 2, (height - 1) / 2)`` — the article's ``image_center_x = 320`` rounds this.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels.
+
+    Attributes
+    ----------
+    fx, fy : float
+        Focal lengths in pixels.
+    cx, cy : float
+        Principal point in pixels (column, row).
+    width, height : int
+        Image size in pixels.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    @classmethod
+    def from_fovy(cls, fovy_deg, width, height):
+        """Intrinsics of a MuJoCo camera with vertical field of view ``fovy_deg`` (degrees)."""
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"{name} must be a positive int number of pixels, got {value!r}")
+        if not (isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
+            raise ValueError(f"fovy_deg must be a field of view in degrees in (0, 180), got {fovy_deg!r}")
+        f = (height / 2) / math.tan(math.radians(fovy_deg) / 2)
+        return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=int(width), height=int(height))
+
+    @property
+    def hfov(self):
+        """Horizontal field of view in radians."""
+        return 2 * math.atan(self.width / 2 / self.fx)
+
+    @property
+    def vfov(self):
+        """Vertical field of view in radians."""
+        return 2 * math.atan(self.height / 2 / self.fy)
+
+    def scaled(self, width, height):
+        """The same lens at another resolution (same field of view, fewer or more pixels)."""
+        return Intrinsics.from_fovy(math.degrees(self.vfov), width, height)
+
+
+Q1_FOVY_DEG = 48.8
+"""Vertical field of view of the Q1's camera (a Raspberry Pi Camera v2: 62.2 x 48.8 degrees)."""
+
+Q1_CAMERA = Intrinsics.from_fovy(Q1_FOVY_DEG, 640, 480)
+"""The simulated Q1's forward camera at 640 x 480 (fx = fy = 529.0 pixels)."""
+
+
+def bearing(x, intrinsics=Q1_CAMERA):
+    """Horizontal angle of pixel column ``x`` from the optical axis.
+
+    Parameters
+    ----------
+    x : float or array_like
+        Pixel column(s).
+    intrinsics : Intrinsics
+        The camera; default the Q1's at 640 x 480.
+
+    Returns
+    -------
+    float or ndarray
+        Angle in radians, positive to the left (counter-clockwise seen from above, like ROS's yaw).
+    """
+    values = np.asarray(x, dtype=float)
+    result = np.arctan2(intrinsics.cx - values, intrinsics.fx)
+    return float(result) if result.ndim == 0 else result
+
+
+def pixel_of_bearing(angle, intrinsics=Q1_CAMERA):
+    """Pixel column at which a point at horizontal ``angle`` (rad, positive left) appears."""
+    values = np.asarray(angle, dtype=float)
+    result = intrinsics.cx - intrinsics.fx * np.tan(values)
+    return float(result) if result.ndim == 0 else result
