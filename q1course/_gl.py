@@ -28,6 +28,10 @@ def _loadable(library_name):
     return True
 
 
+def _has_display():
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def choose_backend():
     """Set ``MUJOCO_GL`` if the user has not, and return the backend name.
 
@@ -39,12 +43,19 @@ def choose_backend():
     Raises
     ------
     RenderingUnavailable
-        When no display, EGL or OSMesa library is available.
+        When no display, EGL or OSMesa library is available, or when mujoco was imported before
+        this choice could be made and would render with the wrong backend.
     """
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
     if chosen:
         return chosen
-    if sys.platform in ("darwin", "win32") or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+    if "mujoco" in sys.modules and not (sys.platform in ("darwin", "win32") or _has_display()):
+        raise RenderingUnavailable(
+            "mujoco was imported before q1course could choose its OpenGL backend, so it will try a display "
+            "that this machine does not have. Import q1course.sim before mujoco, or set MUJOCO_GL=egl "
+            "in the environment before starting Python."
+        )
+    if sys.platform in ("darwin", "win32") or _has_display():
         chosen = "glfw"
     elif _loadable("EGL"):
         chosen = "egl"

@@ -1,0 +1,52 @@
+# Q1 Vision-Control Lab. `make lab` to learn, `make test` to check everything.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+INSTALLED := $(VENV)/.installed
+NBVAL := --nbval --nbval-current-env --nbval-cell-timeout=900 --nbval-sanitize-with tests/nbval_sanitize.cfg
+
+.PHONY: lab test unit notebooks doctor gl-libs exercises bench clean
+
+$(INSTALLED): environment.txt pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet pip==26.3
+	$(PY) -m pip install --quiet -r environment.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@# Build matplotlib's font cache now: its notice on stderr would break strict nbval later.
+	$(PY) -c "import matplotlib.pyplot"
+	touch $@
+
+# MuJoCo renders headless through EGL (Mesa's software renderer where there is no GPU).
+gl-libs:
+	@if ldconfig -p | grep -q 'libEGL_mesa.so.0' && ldconfig -p | grep -q 'libEGL.so.1'; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "Installing the OpenGL libraries MuJoCo renders with (libegl1 libegl-mesa0 libgl1-mesa-dri)"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; \
+	else \
+		echo "MuJoCo needs EGL to render without a display. Install it with:"; \
+		echo "    sudo apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri"; \
+		echo "(or run on a machine with a display; see README.md)"; exit 1; \
+	fi
+
+doctor: $(INSTALLED) gl-libs
+	$(PY) -m q1course doctor
+
+lab: doctor
+	$(VENV)/bin/jupyter lab notebooks/00_welcome.ipynb
+
+unit: doctor
+	$(PY) -m pytest -n 2 tests
+
+notebooks: doctor
+	$(PY) -m pytest -n 2 --dist loadfile $(NBVAL) notebooks solutions -p no:cacheprovider
+
+test: unit notebooks
+
+exercises: $(INSTALLED)
+	$(PY) -m q1course exercises
+
+bench: doctor
+	for script in benchmarks/*.py; do $(PY) $$script || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache

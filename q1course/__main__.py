@@ -1,0 +1,36 @@
+"""The ``q1course`` command: ``doctor``, ``follow``, ``grade``, ``exercises``.
+
+Each subcommand lives in the module that does the work and takes its own arguments there.
+"""
+
+import importlib
+import sys
+
+COMMANDS = {
+    "doctor": ("q1course.doctor", "check that this machine can run the course"),
+}
+
+
+def _usage():
+    lines = ["usage: q1course COMMAND [ARGS...]", "", "commands:"]
+    lines += [f"  {name:10s} {help_text}" for name, (_, help_text) in COMMANDS.items()]
+    lines.append("\nRun 'q1course COMMAND --help' for a command's arguments.")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    """Run the command named by ``argv[0]`` and return its exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"q1course: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return module.main(rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
