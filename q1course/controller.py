@@ -1,0 +1,179 @@
+"""Target to motor command: the article's ``simple_controller`` node without ROS.
+
+The article's rule, unchanged (names kept so the code ports back to a ROS 2 node)::
+
+    error = image_center_x - target_x                  # pixels, positive: target left of centre
+    angular.z = clamp(kp * error, -max_angular, max_angular)       # rad/s, positive: turn left
+    linear.x = v_fast if abs(error) < center_tolerance else v_slow  # m/s
+
+What the article leaves open is made explicit here:
+
+* **Lost target.** The article's robot keeps its last command when no target arrives (no
+  message, no callback). Here ``PController(None)`` returns a command chosen by ``on_lost``:
+  ``"search"`` (default) turns in place at ``search_rate`` rad/s towards the side where the
+  target was last seen (left if it was never seen), with ``linear_x = 0``; ``"stop"`` returns
+  a zero Twist. Searching is the default because the robot's job is to *find* and follow the
+  ball: a robot that stops when the ball leaves the image never gets it back, and one that
+  drives on blind (the article's behaviour) runs into things. Turning in place without moving
+  forward keeps the search safe. ``search_rate`` (0.5 rad/s) is slow enough that the camera
+  sees the ball on many frames while it sweeps past (at 30 Hz the image moves about 9 px per
+  frame), and a full turn takes about 12.6 s.
+* **Stopping at the ball.** The article never stops. ``stop_area`` (pixels, default ``None``,
+  the article's behaviour) sets ``linear_x = 0`` when the blob is at least that large, i.e.
+  the ball is close; steering continues so the ball stays centred.
+* **Speed limits.** Every command satisfies ``|angular_z| <= max_angular`` and
+  ``linear_x`` is one of ``0``, ``v_slow``, ``v_fast``.
+"""
+
+import math
+from dataclasses import dataclass
+
+_LOST_BEHAVIOURS = ("search", "stop")
+
+
+@dataclass(frozen=True)
+class Twist:
+    """A velocity command for a differential-drive base, as ``geometry_msgs/Twist``.
+
+    Attributes
+    ----------
+    linear_x : float
+        Forward speed in m/s.
+    angular_z : float
+        Yaw rate in rad/s, positive counter-clockwise seen from above (turn left).
+    """
+
+    linear_x: float = 0.0
+    angular_z: float = 0.0
+
+
+def _check_number(name, value, *, minimum=None, strict=False):
+    """``value`` as a finite float, optionally >= (or > if ``strict``) ``minimum``."""
+    if isinstance(value, bool) or not hasattr(value, "__float__") or isinstance(value, str):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum}, got {value!r}")
+    return value
+
+
+class PController:
+    """The article's proportional steering controller.
+
+    Parameters
+    ----------
+    kp : float
+        Steering gain in rad/s per pixel of error (article: 0.01), > 0.
+    image_width : int
+        Image width in pixels (article: 640), > 0.
+    max_angular : float
+        Limit on ``|angular_z|`` in rad/s (article: 1.0), > 0.
+    v_fast, v_slow : float
+        Forward speed in m/s when the target is centred / not centred (article: 0.2, 0.05), >= 0.
+    center_tolerance : float
+        Half-width in pixels of the band counted as "centred": ``|error| < center_tolerance``
+        (article: 30), >= 0.
+    on_lost : {"search", "stop"}
+        What to command when there is no target (see the module docstring); default "search".
+    search_rate : float or None
+        Yaw rate in rad/s while searching, 0 < search_rate <= max_angular; ``None`` (default)
+        means 0.5 rad/s, or ``max_angular`` if that is lower.
+    image_center_x : float or None
+        Column in pixels that counts as straight ahead. ``None`` (default) uses the article's
+        ``image_width / 2`` (320 for 640 px). The pinhole optical axis is at
+        ``(image_width - 1) / 2`` (319.5, see :mod:`q1course.camera`); the half-pixel difference
+        is a 0.001 rad (0.05 degree) aim offset, far inside the 30 px dead-band, so fidelity to
+        the article wins. Pass ``intrinsics.cx`` for the exact axis.
+    stop_area : float or None
+        Blob area in pixels at or above which ``linear_x = 0`` (the ball is reached);
+        ``None`` (default) never stops, like the article.
+
+    Attributes
+    ----------
+    last_error : float or None
+        Pixel error of the last call (``None`` if that call had no target), for logging.
+
+    Examples
+    --------
+    >>> from q1course.vision import Target
+    >>> PController()(Target(x=220.0, y=240.0, area=900.0))
+    Twist(linear_x=0.05, angular_z=1.0)
+    """
+
+    def __init__(self, kp=0.01, image_width=640, max_angular=1.0, v_fast=0.2, v_slow=0.05,
+                 center_tolerance=30, on_lost="search", search_rate=None, image_center_x=None,
+                 stop_area=None):
+        self.kp = _check_number("kp", kp, minimum=0, strict=True)
+        if isinstance(image_width, bool) or not isinstance(image_width, int) and not (
+                hasattr(image_width, "__index__")):
+            raise TypeError(f"image_width must be a positive int number of pixels, got {image_width!r}")
+        if int(image_width) <= 0:
+            raise ValueError(f"image_width must be a positive int number of pixels, got {image_width!r}")
+        self.image_width = int(image_width)
+        self.max_angular = _check_number("max_angular", max_angular, minimum=0, strict=True)
+        self.v_fast = _check_number("v_fast", v_fast, minimum=0)
+        self.v_slow = _check_number("v_slow", v_slow, minimum=0)
+        self.center_tolerance = _check_number("center_tolerance", center_tolerance, minimum=0)
+        if on_lost not in _LOST_BEHAVIOURS:
+            raise ValueError(f"on_lost must be one of {_LOST_BEHAVIOURS}, got {on_lost!r}")
+        self.on_lost = on_lost
+        if search_rate is None:
+            search_rate = min(0.5, self.max_angular)
+        self.search_rate = _check_number("search_rate", search_rate, minimum=0, strict=True)
+        if self.search_rate > self.max_angular:
+            raise ValueError(f"search_rate must be <= max_angular ({self.max_angular} rad/s), "
+                             f"got {self.search_rate!r}")
+        if image_center_x is None:
+            image_center_x = self.image_width / 2
+        self.image_center_x = _check_number("image_center_x", image_center_x)
+        if not 0 <= self.image_center_x <= self.image_width:
+            raise ValueError(f"image_center_x must lie in [0, image_width={self.image_width}] pixels, "
+                             f"got {self.image_center_x!r}")
+        self.stop_area = None if stop_area is None else _check_number(
+            "stop_area", stop_area, minimum=0, strict=True)
+        self.last_error = None
+        self._last_side = 1.0  # +1: last seen left of centre (or never seen), -1: right
+
+    def reset(self):
+        """Forget the last error and the side the target was last seen on."""
+        self.last_error = None
+        self._last_side = 1.0
+
+    def __call__(self, target):
+        """The command for one detection.
+
+        Parameters
+        ----------
+        target : vision.Target or None
+            The detected centroid (``target.x`` in pixels is used), or ``None`` if not seen.
+
+        Returns
+        -------
+        Twist
+            ``linear_x`` in m/s, ``angular_z`` in rad/s.
+        """
+        if target is None:
+            self.last_error = None
+            if self.on_lost == "stop":
+                return Twist(0.0, 0.0)
+            return Twist(0.0, self._last_side * self.search_rate)
+        try:
+            target_x = float(target.x)
+        except (AttributeError, TypeError, ValueError):
+            raise TypeError(f"target must be a vision.Target (with .x in pixels) or None, "
+                            f"got {target!r}") from None
+        if not math.isfinite(target_x):
+            raise ValueError(f"target.x must be a finite pixel column, got {target_x!r}")
+
+        error = self.image_center_x - target_x
+        angular_z = min(max(self.kp * error, -self.max_angular), self.max_angular)
+        linear_x = self.v_fast if abs(error) < self.center_tolerance else self.v_slow
+        if self.stop_area is not None and float(target.area) >= self.stop_area:
+            linear_x = 0.0
+
+        self.last_error = error
+        if error != 0:
+            self._last_side = math.copysign(1.0, error)
+        return Twist(linear_x=linear_x, angular_z=angular_z)
