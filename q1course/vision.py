@@ -5,6 +5,7 @@ contour -> centroid from its image moments. What it hands on is a :class:`Target
 publishes it as a ``PointStamped`` on ``/target_position``), or ``None`` when nothing red is seen.
 """
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -79,8 +80,18 @@ def _check_ranges(ranges):
         raise ValueError("ranges must hold at least one (lower, upper) pair, got none")
     for box in boxes:
         if len(box.lower) != 3 or len(box.upper) != 3:
-            raise ValueError(f"each HSV bound must have 3 values (H, S, V), got {box}")
-    return boxes
+            raise ValueError(f"ranges: each HSV bound must have 3 values (H, S, V), got {box}")
+        if not all(0 <= v <= 255 for v in box.lower + box.upper):
+            raise ValueError(f"ranges: HSV bounds must lie in 0..255 (hue 0..179), got {box}")
+    return tuple(boxes)
+
+
+def _check_min_area(min_area):
+    if isinstance(min_area, bool) or not isinstance(min_area, (int, float, np.integer, np.floating)):
+        raise TypeError(f"min_area must be a number of pixels >= 0, got {min_area!r}")
+    if not np.isfinite(min_area) or min_area < 0:
+        raise ValueError(f"min_area must be a finite number of pixels >= 0, got {min_area!r}")
+    return float(min_area)
 
 
 def _check_kernel_size(kernel_size):
@@ -106,29 +117,66 @@ def hsv_mask(bgr, ranges=RED):
     ndarray, (H, W) uint8
         255 where the colour matches, 0 elsewhere.
     """
-    bgr = _check_bgr(bgr)
+    return _hsv_mask(_check_bgr(bgr), _check_ranges(ranges))
+
+
+def _hsv_mask(bgr, boxes):
     hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-    mask = np.zeros(hsv.shape[:2], np.uint8)
-    for lower, upper in _check_ranges(ranges):
-        mask |= cv2.inRange(hsv, np.array(lower, np.uint8), np.array(upper, np.uint8))
+    gap = _hue_gap(tuple(boxes))
+    if gap is not None:
+        # Same pixels as OR-ing one inRange per box, for less work: when the boxes share their S
+        # and V bounds and the hues they leave out form one interval (the article's RED leaves out
+        # 11..159), the mask is "S and V in bounds" minus "hue in the gap". 0/255 masks, so the
+        # saturating subtraction is "and not". One 3-channel inRange instead of two.
+        (_, s_low, v_low), (_, s_high, v_high) = boxes[0]
+        mask = cv2.inRange(hsv, (0, s_low, v_low), (255, s_high, v_high))
+        hue_gap = cv2.inRange(cv2.extractChannel(hsv, 0), gap[0], gap[1])
+        return cv2.subtract(mask, hue_gap, dst=mask)
+    mask = None
+    for lower, upper in boxes:
+        box_mask = cv2.inRange(hsv, np.array(lower, np.uint8), np.array(upper, np.uint8))
+        mask = box_mask if mask is None else cv2.bitwise_or(mask, box_mask, dst=mask)
     return mask
 
 
+@functools.lru_cache(maxsize=64)
+def _hue_gap(boxes):
+    """``(first, last)`` hue that no box covers, when that is one interval and all boxes share their
+    S and V bounds; else ``None`` (then the boxes are OR-ed one by one)."""
+    if len(boxes) < 2:
+        return None
+    (_, *sv_low), (_, *sv_high) = boxes[0]
+    if any(list(lower[1:]) != sv_low or list(upper[1:]) != sv_high for lower, upper in boxes):
+        return None
+    covered = np.zeros(180, bool)  # 8-bit hue is 0..179
+    for lower, upper in boxes:
+        covered[max(lower[0], 0):max(min(upper[0], 179) + 1, 0)] = True
+    left_out = np.flatnonzero(~covered)
+    if left_out.size == 0 or left_out[-1] - left_out[0] + 1 != left_out.size:
+        return None
+    return int(left_out[0]), int(left_out[-1])
+
+
 def clean_mask(mask, kernel_size=5):
-    """Remove specks (open) and fill small holes (close) with a square kernel of ones.
+    """Remove specks (open) and fill small holes and gaps (close) with a square kernel of ones.
 
     Parameters
     ----------
     mask : ndarray, (H, W) uint8 or bool
+        Binary mask, 0 or 255 (any non-zero counts as set).
     kernel_size : int
-        Side of the square kernel in pixels, odd; the article uses 5.
+        Side of the square kernel in pixels, odd; the article uses 5. Blobs narrower than this
+        vanish (open); holes and gaps narrower than this are filled (close).
 
     Returns
     -------
     ndarray, (H, W) uint8 of 0/255
     """
-    mask = _check_mask(mask)
-    kernel = np.ones((_check_kernel_size(kernel_size),) * 2, np.uint8)
+    return _clean_mask(_check_mask(mask), _check_kernel_size(kernel_size))
+
+
+def _clean_mask(mask, kernel_size):
+    kernel = np.ones((kernel_size, kernel_size), np.uint8)
     opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
     return cv2.morphologyEx(opened, cv2.MORPH_CLOSE, kernel)
 
@@ -136,20 +184,37 @@ def clean_mask(mask, kernel_size=5):
 def largest_blob(mask, min_area=0.0):
     """The external contour of largest area in ``mask``, or ``None``.
 
-    Contours with an area below ``min_area`` (pixels) are ignored.
+    Parameters
+    ----------
+    mask : ndarray, (H, W) uint8 or bool
+    min_area : float
+        Contours with an area below this (pixels) are ignored.
+
+    Returns
+    -------
+    ndarray (N, 1, 2) int32 or None
+        The contour's points (column, row) in pixels, as OpenCV returns them.
     """
-    mask = _check_mask(mask)
+    return _largest_blob(_check_mask(mask), _check_min_area(min_area))[0]
+
+
+def _largest_blob(mask, min_area):
+    """The largest external contour and its area, or ``(None, 0.0)``."""
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
-        return None
-    largest = max(contours, key=cv2.contourArea)
-    if cv2.contourArea(largest) < min_area:
-        return None
-    return largest
+        return None, 0.0
+    areas = [cv2.contourArea(contour) for contour in contours]
+    best = max(range(len(contours)), key=areas.__getitem__)  # the first of equals, like max()
+    if areas[best] < min_area:
+        return None, 0.0
+    return contours[best], areas[best]
 
 
 def centroid(contour):
     """Centroid ``(x, y)`` in pixels of a contour from its image moments, or ``None`` if m00 == 0."""
+    if not isinstance(contour, np.ndarray):
+        raise TypeError(f"contour must be a numpy array of points as cv2.findContours returns, "
+                        f"got {type(contour).__name__}")
     moments = cv2.moments(contour)
     if moments["m00"] == 0:
         return None
@@ -175,25 +240,37 @@ def find_target(bgr, ranges=RED, kernel_size=5, min_area=0.0):
     Target or None
         Centroid (pixels) and area (pixels) of the largest blob, ``None`` when nothing is found.
     """
-    if not np.isfinite(min_area) or min_area < 0:
-        raise ValueError(f"min_area must be a finite number of pixels >= 0, got {min_area!r}")
+    min_area = _check_min_area(min_area)
     kernel_size = _check_kernel_size(kernel_size)
-    mask = clean_mask(hsv_mask(bgr, ranges), kernel_size)
-    contour = largest_blob(mask, min_area)
+    mask = _clean_mask(_hsv_mask(_check_bgr(bgr), _check_ranges(ranges)), kernel_size)
+    contour, area = _largest_blob(mask, min_area)
     if contour is None:
         return None
     center = centroid(contour)
-    if center is None:
+    if center is None:  # a blob of zero area (a line): the article publishes nothing either
         return None
-    return Target(x=float(center[0]), y=float(center[1]), area=float(cv2.contourArea(contour)))
+    return Target(x=float(center[0]), y=float(center[1]), area=float(area))
 
 
 def draw_target(bgr, target):
     """An annotated copy of ``bgr``: a green dot and "Target: (cx, cy)", like the article's window.
 
-    ``target`` may be ``None`` (then the copy says "no target").
+    Parameters
+    ----------
+    bgr : ndarray, (H, W, 3) uint8
+        The camera image (BGR); it is not modified.
+    target : Target or None
+        What :func:`find_target` returned (anything with ``x`` and ``y`` in pixels works);
+        ``None`` writes "no target" instead.
+
+    Returns
+    -------
+    ndarray, (H, W, 3) uint8
+        The annotated copy.
     """
     canvas = _check_bgr(bgr).copy()
+    if target is not None and not (hasattr(target, "x") and hasattr(target, "y")):
+        raise TypeError(f"target must be a Target (with x, y in pixels) or None, got {type(target).__name__}")
     scale = max(canvas.shape[1] / 640, 0.4)
     if target is None:
         cv2.putText(canvas, "no target", (10, int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX,
