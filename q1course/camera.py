@@ -39,7 +39,7 @@ class Intrinsics:
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a positive int number of pixels, got {value!r}")
-        if not (isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
+        if isinstance(fovy_deg, bool) or not (isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
             raise ValueError(f"fovy_deg must be a field of view in degrees in (0, 180), got {fovy_deg!r}")
         f = (height / 2) / math.tan(math.radians(fovy_deg) / 2)
         return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=int(width), height=int(height))
@@ -66,6 +66,22 @@ Q1_CAMERA = Intrinsics.from_fovy(Q1_FOVY_DEG, 640, 480)
 """The simulated Q1's forward camera at 640 x 480 (fx = fy = 529.0 pixels)."""
 
 
+def _check_intrinsics(intrinsics):
+    if not isinstance(intrinsics, Intrinsics):
+        raise TypeError(f"intrinsics must be a camera.Intrinsics (e.g. camera.Q1_CAMERA), "
+                        f"got {type(intrinsics).__name__}")
+
+
+def _as_floats(values, name, unit):
+    try:
+        if values is None:  # numpy would quietly make it NaN
+            raise TypeError
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number or an array of numbers ({unit}), got {values!r}") from None
+    return array
+
+
 def bearing(x, intrinsics=Q1_CAMERA):
     """Horizontal angle of pixel column ``x`` from the optical axis.
 
@@ -81,13 +97,31 @@ def bearing(x, intrinsics=Q1_CAMERA):
     float or ndarray
         Angle in radians, positive to the left (counter-clockwise seen from above, like ROS's yaw).
     """
-    values = np.asarray(x, dtype=float)
+    _check_intrinsics(intrinsics)
+    values = _as_floats(x, "x", "pixel columns")
     result = np.arctan2(intrinsics.cx - values, intrinsics.fx)
     return float(result) if result.ndim == 0 else result
 
 
 def pixel_of_bearing(angle, intrinsics=Q1_CAMERA):
-    """Pixel column at which a point at horizontal ``angle`` (rad, positive left) appears."""
-    values = np.asarray(angle, dtype=float)
+    """Pixel column at which a point at horizontal ``angle`` appears.
+
+    Parameters
+    ----------
+    angle : float or array_like
+        Horizontal angle(s) from the optical axis in radians, positive to the left; within
+        +-pi/2 (a point beside or behind the camera has no pixel).
+    intrinsics : Intrinsics
+        The camera; default the Q1's at 640 x 480.
+
+    Returns
+    -------
+    float or ndarray
+        Pixel column(s); outside ``[-0.5, width - 0.5]`` when the angle is outside the view.
+    """
+    _check_intrinsics(intrinsics)
+    values = _as_floats(angle, "angle", "radians")
+    if np.any(np.abs(values) >= np.pi / 2):
+        raise ValueError(f"angle must lie within +-pi/2 rad (in front of the camera), got {angle!r}")
     result = intrinsics.cx - intrinsics.fx * np.tan(values)
     return float(result) if result.ndim == 0 else result
