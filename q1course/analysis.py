@@ -309,7 +309,8 @@ class HeadingRun:
 
 
 def _wrap(angle):
-    return (angle + math.pi) % (2 * math.pi) - math.pi
+    """Angle in (-pi, pi]: a target exactly behind stays at +pi."""
+    return math.pi - (math.pi - angle) % (2 * math.pi)
 
 
 def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA, camera_hz=30.0,

@@ -21,12 +21,13 @@ def test_article_gain_in_this_camera():
     assert ct.poles(ct.feedback(loop, 1)) == pytest.approx([-0.01 * FX])  # time constant 1/K
 
 
-@pytest.mark.parametrize("kp", [0.005, 0.01, 0.02, 0.04])
-@pytest.mark.parametrize("delay", [0.01, 1 / 30, 0.06, 0.1])
+STABLE_CASES = [(kp, delay) for kp in (0.005, 0.01, 0.02, 0.04) for delay in (0.01, 1 / 30, 0.06, 0.1)
+                if kp * FX * delay < math.pi / 2 * 0.95]  # (0.04, 0.1) is unstable: no margins to compare
+
+
+@pytest.mark.parametrize("kp, delay", STABLE_CASES)
 def test_margins_match_closed_forms(kp, delay):
     gain = kp * FX
-    if gain * delay >= math.pi / 2 * 0.98:
-        pytest.skip("unstable or on the edge: no meaningful phase margin comparison")
     m = analysis.margins(kp, FX, delay)
     assert m.crossover_rad_s == pytest.approx(gain, rel=REL)
     assert m.phase_margin_deg == pytest.approx(90 - gain * delay * 180 / math.pi, rel=REL, abs=0.5)
@@ -53,11 +54,11 @@ def test_max_stable_kp_matches_closed_form_and_poles(delay):
 
 
 def test_closed_loop_step_has_unit_dc_gain_and_first_order_shape():
-    info = ct.step_info(analysis.closed_loop(0.01, FX))
+    info = ct.step_info(analysis.closed_loop(0.01, FX), timepts=np.linspace(0, 3, 30001))
     tau = 1 / (0.01 * FX)
     assert info["SteadyStateValue"] == pytest.approx(1.0)
-    assert info["RiseTime"] == pytest.approx(math.log(9) * tau, rel=REL)   # 10 % -> 90 %
-    assert info["SettlingTime"] == pytest.approx(math.log(50) * tau, rel=REL)
+    assert info["RiseTime"] == pytest.approx(math.log(9) * tau, rel=0.002)   # 10 % -> 90 %
+    assert info["SettlingTime"] == pytest.approx(math.log(50) * tau, rel=0.002)
     assert info["Overshoot"] == pytest.approx(0.0, abs=1e-6)
 
 
@@ -188,7 +189,7 @@ def test_target_behind_is_found_only_by_search():
     assert abs(search.bearing[-1]) < 0.01          # then centred by the P controller
     stop = analysis.simulate_heading(PController(on_lost="stop"), behind, duration=10.0)
     assert not np.isfinite(stop.target_x).any()
-    assert np.abs(stop.bearing) == pytest.approx(np.full(len(stop.t), behind))
+    assert stop.bearing == pytest.approx(np.full(len(stop.t), behind))
 
 
 def test_recommended_kp_phase_margin():
