@@ -13,7 +13,8 @@ Closed forms for this loop (the tests check the functions below against them): g
 ``L(z) = K * Ts / (z - 1)``, stable for ``K * Ts < 2``.
 
 Conventions: ``kp`` in rad/s per pixel, ``fx`` in pixels, delays in seconds, frequencies in
-rad/s, phase in degrees. Functions are pure; systems are ``control.TransferFunction``.
+rad/s, phase in degrees. Functions are pure (``simulate_heading`` only updates the state of the
+controller it is given); systems are ``control.TransferFunction``.
 """
 
 import math
