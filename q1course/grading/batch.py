@@ -1,0 +1,233 @@
+"""``q1course grade``: find the submissions, grade them in parallel, write gradebook and feedback.
+
+SUBMISSIONS holds one entry per student: a folder (its notebooks are matched to exercises by
+their ``q1course.exercise`` metadata or their file name ``NN_...``) or a single notebook file
+(the student is the file's stem). Each notebook is graded by :mod:`.worker` in its own process
+group, killed if it overruns, so one bad notebook costs its own tasks and the batch goes on.
+
+The gradebook is rewritten atomically (temporary file, then ``os.replace``) after each
+student, and a re-run keeps the students it already holds, so a crash loses nothing written.
+"""
+
+import argparse
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+from .tasks import LESSONS, tasks_of
+
+
+def lesson_of(path):
+    """Which exercise a submitted notebook is: its metadata, else its file name; None if neither."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            exercise = json.load(handle).get("metadata", {}).get("q1course", {}).get("exercise")
+        if exercise in LESSONS:
+            return exercise
+    except (OSError, ValueError, AttributeError):
+        pass
+    match = re.search(r"(?:^|[^0-9])(0[1-4])_", path.name)
+    if match:
+        return next(name for name in LESSONS if name.startswith(match.group(1) + "_"))
+    return None
+
+
+def discover(root):
+    """``{student: {lesson: notebook path}}`` and a list of notebooks nobody could place."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"SUBMISSIONS must be a folder with one folder or notebook per student, got {root}")
+    students, unplaced = {}, []
+    for entry in sorted(root.iterdir()):
+        if entry.name.startswith("."):
+            continue
+        if entry.is_dir():
+            notebooks = sorted(p for p in entry.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
+            student = entry.name
+        elif entry.suffix == ".ipynb":
+            notebooks, student = [entry], entry.stem
+        else:
+            continue
+        found = students.setdefault(student, {})
+        for notebook in notebooks:
+            lesson = lesson_of(notebook)
+            if lesson is None or lesson in found:
+                unplaced.append(notebook)
+            else:
+                found[lesson] = notebook
+    return students, unplaced
+
+
+def _run_worker(notebook, lesson, limits):
+    """Grade one notebook in a child process group; never raises."""
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="q1grade-result-") as scratch:
+        result_path = Path(scratch) / "result.json"
+        command = [sys.executable, "-m", "q1course.grading.worker", str(notebook), lesson, str(result_path),
+                   "--timeout", str(limits["timeout"]), "--cell-timeout", str(limits["cell_timeout"]),
+                   "--call-timeout", str(limits["call_timeout"])]
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                   start_new_session=True)
+        try:
+            _, stderr = process.communicate(timeout=limits["timeout"] + 60)
+            failure = None if process.returncode == 0 else f"the grader's worker failed (exit {process.returncode})"
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            failure = f"the notebook ran past its time limit of {limits['timeout']:g} s"
+        if process.poll() is not None:
+            try:
+                os.killpg(process.pid, signal.SIGKILL)  # the kernel, should the worker have left it behind
+            except ProcessLookupError:
+                pass
+        if failure is None:
+            try:
+                return json.loads(result_path.read_text())
+            except (OSError, ValueError):
+                failure = "the grader's worker wrote no result"
+    reason = f"not graded: {failure}"
+    tasks = {t.id: {"points": 0, "max": t.points, "reason": reason} for t in tasks_of(lesson)}
+    return {"tasks": tasks, "notes": [failure], "seconds": time.monotonic() - started}
+
+
+def columns(lessons):
+    """Gradebook task columns of ``lessons``, in course order."""
+    return [task.id for lesson in sorted(lessons) for task in tasks_of(lesson)]
+
+
+def read_gradebook(path):
+    """Rows already written, ``{student: row dict}``, and their task columns (empty if no file)."""
+    path = Path(path)
+    if not path.exists():
+        return {}, []
+    with open(path, newline="", encoding="utf-8") as handle:
+        reader = csv.DictReader(handle)
+        rows = {row["student"]: row for row in reader}
+        return rows, [name for name in (reader.fieldnames or []) if name not in ("student", "total")]
+
+
+def write_gradebook(path, rows, task_columns):
+    """Write ``rows`` atomically: a reader sees the old file or the new one, never half of one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+    with os.fdopen(descriptor, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
+        writer.writeheader()
+        for student in sorted(rows):
+            writer.writerow(rows[student])
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path)
+
+
+def _points(value):
+    return f"{value:g}"
+
+
+def student_row(student, results, lessons):
+    """A gradebook row and a feedback text from the workers' results for one student."""
+    row, lines, total, possible = {"student": student}, [], 0.0, 0
+    for lesson in sorted(lessons):
+        result = results.get(lesson)
+        lines.append(f"== {lesson} ==")
+        for task in tasks_of(lesson):
+            graded = result["tasks"][task.id] if result else {"points": 0, "reason": "not submitted"}
+            row[task.id] = _points(graded["points"])
+            total += graded["points"]
+            possible += task.points
+            reason = graded["reason"] or "all cases right"
+            lines.append(f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}")
+        for note in (result or {}).get("notes", []):
+            lines.append(f"  note: {note}")
+    row["total"] = _points(round(total, 2))
+    lines.append(f"TOTAL {_points(round(total, 2))} / {possible}")
+    return row, "\n".join(lines) + "\n"
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="q1course grade", description="Grade exercise notebooks.")
+    parser.add_argument("submissions", help="folder with one folder or notebook per student")
+    parser.add_argument("--out", default="gradebook.csv", help="gradebook CSV (default: gradebook.csv)")
+    parser.add_argument("--feedback", default=None,
+                        help="folder for one feedback file per student (default: <out stem>_feedback)")
+    parser.add_argument("--jobs", type=int, default=1, help="notebooks graded at once (default: 1)")
+    parser.add_argument("--timeout", type=float, default=300.0, help="seconds per notebook (default: 300)")
+    parser.add_argument("--cell-timeout", type=float, default=60.0, help="seconds per notebook cell (default: 60)")
+    parser.add_argument("--call-timeout", type=float, default=10.0, help="seconds per graded call (default: 10)")
+    parser.add_argument("--lessons", default=None,
+                        help="comma-separated exercises to grade, e.g. 01,02 (default: those submitted)")
+    parser.add_argument("--regrade", action="store_true", help="grade again students already in the gradebook")
+    return parser
+
+
+def _choose_lessons(option, students):
+    if option is None:
+        return sorted({lesson for found in students.values() for lesson in found}) or sorted(LESSONS)
+    chosen = []
+    for item in option.split(","):
+        matches = [name for name in LESSONS if name == item.strip() or name.startswith(item.strip() + "_")]
+        if not matches:
+            raise SystemExit(f"--lessons: unknown exercise {item!r}; known: {', '.join(LESSONS)}")
+        chosen += matches
+    return sorted(set(chosen))
+
+
+def main(argv=None):
+    """``q1course grade SUBMISSIONS --out gradebook.csv [--jobs N] [--timeout S] ...``; exit code."""
+    args = _parser().parse_args(argv)
+    if args.jobs < 1:
+        raise SystemExit(f"--jobs must be at least 1, got {args.jobs}")
+    students, unplaced = discover(args.submissions)
+    lessons = _choose_lessons(args.lessons, students)
+    out = Path(args.out)
+    feedback_dir = Path(args.feedback) if args.feedback else out.with_name(out.stem + "_feedback")
+    feedback_dir.mkdir(parents=True, exist_ok=True)
+    rows, old_columns = ({}, []) if args.regrade else read_gradebook(out)
+    known = columns(LESSONS)
+    task_columns = [c for c in known if c in set(columns(lessons)) | set(old_columns)]
+    todo = {s: found for s, found in students.items() if s not in rows}
+    for path in unplaced:
+        print(f"q1course grade: skipped {path}: not an exercise notebook 01-04 (or a second copy)", file=sys.stderr)
+    limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout, "call_timeout": args.call_timeout}
+    jobs = [(s, lesson, found[lesson]) for s, found in todo.items() for lesson in lessons if lesson in found]
+    results = {s: {} for s in todo}
+    lock = threading.Lock()
+    started = time.monotonic()
+
+    def finish(student):
+        row, text = student_row(student, results[student], lessons)
+        (feedback_dir / f"{student}.txt").write_text(text, encoding="utf-8")
+        rows[student] = row
+        write_gradebook(out, rows, task_columns)
+
+    from tqdm import tqdm
+
+    for student, found in todo.items():  # students with nothing to grade still get a row
+        if not any(lesson in found for lesson in lessons):
+            finish(student)
+    pending = {s: sum(1 for j in jobs if j[0] == s) for s in todo}
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool, \
+            tqdm(total=len(jobs), unit="nb", desc="grading", file=sys.stderr, disable=None) as bar:
+        futures = {pool.submit(_run_worker, path, lesson, limits): (s, lesson) for s, lesson, path in jobs}
+        for future in as_completed(futures):
+            student, lesson = futures[future]
+            with lock:
+                results[student][lesson] = future.result()
+                pending[student] -= 1
+                if pending[student] == 0:
+                    finish(student)
+            bar.update(1)
+    seconds = time.monotonic() - started
+    print(f"graded {len(jobs)} notebooks of {len(todo)} students in {seconds:.1f} s "
+          f"({len(rows) - len(todo)} kept from {out}); gradebook: {out}, feedback: {feedback_dir}/")
+    return 0

@@ -1,0 +1,148 @@
+"""Kernel-side half of the grader's wire: its source text is sent into the student's kernel.
+
+Nothing here knows a case or an answer. The grader sends case *inputs* as JSON, this module
+rebuilds them (numpy arrays included), calls the student's function and sends the result back
+as JSON text in a display message of its own MIME type. Live objects never leave the kernel: an
+object becomes a dict of plain data (its type name and public fields), so an ``__eq__`` that
+always says True has nothing to work with on the grader's side.
+
+The same functions are imported by the grader (``decode``/``encode`` are symmetric), so the
+format is defined once.
+"""
+
+import base64
+import dataclasses
+import json
+import math
+import sys
+import time
+import traceback
+import zlib
+
+MIME = "text/x-q1course-result"
+MAX_RESULT_BYTES = 8_000_000  # a 640x480x3 image is 0.9 MB raw; anything bigger is a mistake
+
+
+def encode(value, _depth=0):
+    """``value`` as JSON-ready plain data (arrays, dataclasses and named tuples tagged)."""
+    if _depth > 20:
+        raise ValueError("result nested more than 20 levels deep")
+    np = sys.modules.get("numpy")
+    if value is None or type(value) in (bool, str, int):
+        return value
+    if type(value) is float:
+        return value if math.isfinite(value) else {"__float__": repr(value)}
+    if np is not None and isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise TypeError(f"array of dtype {value.dtype} cannot be graded")
+        raw = value.tobytes(order="C")
+        return {"__ndarray__": {"dtype": value.dtype.str, "shape": list(value.shape),
+                                "data": base64.b64encode(zlib.compress(raw, 1)).decode("ascii")}}
+    if np is not None and isinstance(value, np.generic):
+        item = value.item()
+        return {"__npscalar__": value.dtype.str, "value": encode(item, _depth + 1)}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {f.name: encode(getattr(value, f.name), _depth + 1) for f in dataclasses.fields(value)}
+        return {"__object__": type(value).__name__, "fields": fields}
+    if isinstance(value, tuple) and hasattr(type(value), "_fields"):
+        fields = {name: encode(getattr(value, name), _depth + 1) for name in type(value)._fields}
+        return {"__object__": type(value).__name__, "fields": fields}
+    if type(value) in (list, tuple):
+        return [encode(item, _depth + 1) for item in value]
+    if type(value) is dict and all(type(key) is str for key in value):
+        return {"__dict__": {key: encode(item, _depth + 1) for key, item in value.items()}}
+    # Anything else (including int/float/list subclasses that might override __eq__) is only named.
+    return {"__object__": type(value).__name__, "fields": None}
+
+
+def decode(data):
+    """Inverse of :func:`encode`: plain data back to numbers, lists, arrays and tagged dicts."""
+    if isinstance(data, list):
+        return [decode(item) for item in data]
+    if not isinstance(data, dict):
+        return data
+    if "__ndarray__" in data:
+        import numpy as np
+
+        spec = data["__ndarray__"]
+        raw = zlib.decompress(base64.b64decode(spec["data"]))
+        return np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"]).copy()
+    if "__float__" in data:
+        return float(data["__float__"])
+    if "__npscalar__" in data:
+        return decode(data["value"])
+    if "__dict__" in data:
+        return {key: decode(item) for key, item in data["__dict__"].items()}
+    if "__object__" in data:
+        fields = data.get("fields")
+        return {"__object__": data["__object__"],
+                "fields": None if fields is None else {k: decode(v) for k, v in fields.items()}}
+    raise ValueError(f"unknown tagged value with keys {sorted(data)}")
+
+
+def _publish(payload):
+    from IPython.display import publish_display_data
+
+    text = json.dumps(payload, allow_nan=False)
+    if len(text) > MAX_RESULT_BYTES:
+        text = json.dumps({"status": "error", "reason": f"result too large ({len(text)} bytes)"})
+    publish_display_data({MIME: text})
+
+
+def _user_ns():
+    return get_ipython().user_ns  # noqa: F821 - defined inside IPython kernels
+
+
+def call(name, args_json, instantiate=False):
+    """Call the student's ``name(*args)`` (or ``name()`` then keep it, if ``instantiate``)."""
+    started = time.perf_counter()
+    namespace = _user_ns()
+    if name not in namespace:
+        _publish({"status": "missing", "reason": f"`{name}` is not defined in the notebook"})
+        return
+    target = namespace[name]
+    if not callable(target):
+        _publish({"status": "missing", "reason": f"`{name}` is a {type(target).__name__}, not a function"})
+        return
+    try:
+        args = [decode(arg) for arg in json.loads(args_json)]
+        value = target(*args)
+        if instantiate:
+            namespace["__q1grade_instance__"] = value
+            value = None
+        payload = {"status": "ok", "value": encode(value)}
+    except BaseException as error:  # SystemExit and KeyboardInterrupt too: they break only this task
+        frames = traceback.extract_tb(error.__traceback__)
+        where = f" (line {frames[-1].lineno})" if frames else ""
+        if isinstance(error, NotImplementedError):
+            reason = "not written yet (raises NotImplementedError)"
+        else:
+            message = str(error)[:200]
+            reason = f"raised {type(error).__name__}{': ' + message if message else ''}{where}"
+        payload = {"status": "error", "reason": reason}
+    payload["seconds"] = time.perf_counter() - started
+    _publish(payload)
+
+
+def marks(modules):
+    """Where each public function and class of ``modules`` ((name, module) pairs) was defined."""
+    found = {}
+    for module_name, module in modules:
+        for attr, obj in sorted(vars(module).items()):
+            if attr.startswith("_"):
+                continue
+            code = getattr(obj, "__code__", None)
+            if code is not None:
+                found[f"{module_name}.{attr}"] = [code.co_filename, code.co_name, code.co_firstlineno]
+            elif isinstance(obj, type):
+                members = {k: getattr(v, "__code__", None) for k, v in vars(obj).items()}
+                found[f"{module_name}.{attr}"] = sorted(
+                    f"{k}:{c.co_filename}:{c.co_firstlineno}" for k, c in members.items() if c is not None)
+    return found
+
+
+def fingerprint():
+    """Publish :func:`marks` of every q1course module loaded in this kernel."""
+    loaded = sorted((name, module) for name, module in sys.modules.items()
+                    if module is not None and (name == "q1course" or name.startswith("q1course.")))
+    _publish({"status": "ok", "value": encode(marks(loaded))})

@@ -1,0 +1,222 @@
+"""Reading the student's code without running it (``ast``).
+
+Three questions, asked of every submitted notebook before any of it runs:
+
+* which names a graded function really uses (its own code plus the notebook-level functions,
+  assignments and imports it reaches), so a task whose solution merely calls q1course's
+  reference implementation (or, for some tasks, a cv2 shortcut) is caught however it is aliased;
+* whether the notebook writes into q1course or the self-checks (monkeypatching), and
+* whether it runs code the grader cannot read (``exec``, ``eval``, ``__import__``, importlib).
+"""
+
+import ast
+from dataclasses import dataclass, field
+
+_DYNAMIC_CALLS = {"exec", "eval", "compile", "__import__", "run_cell", "run_cell_magic", "safe_execfile"}
+_DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
+
+
+@dataclass
+class Report:
+    """What the static pass found in one notebook."""
+
+    tree: list = field(default_factory=list)          # (cell index, ast.Module)
+    unparsable: list = field(default_factory=list)    # (cell index, message)
+    bindings: dict = field(default_factory=dict)      # local name -> set of dotted import paths
+    top_level: dict = field(default_factory=dict)     # name -> [statements binding it at top level]
+    star_imports: set = field(default_factory=set)    # modules imported with *
+    monkeypatches: list = field(default_factory=list)  # human-readable findings
+    dynamic: list = field(default_factory=list)
+
+
+def _python_source(source):
+    """The cell as plain Python (IPython magics become calls), or raise SyntaxError."""
+    from IPython.core.inputtransformer2 import TransformerManager
+
+    return TransformerManager().transform_cell(source)
+
+
+def _bound_names(statement):
+    """Names a top-level statement binds."""
+    if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        return [statement.name]
+    if isinstance(statement, (ast.Import, ast.ImportFrom)):
+        return [(alias.asname or alias.name).split(".")[0] for alias in statement.names if alias.name != "*"]
+    names = []
+    for node in ast.walk(statement):
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.append(node.id)
+    return names
+
+
+def analyse(notebook):
+    """Parse the code cells of ``notebook`` (an nbformat node) into a :class:`Report`."""
+    report = Report()
+    for index, cell in enumerate(notebook.cells):
+        if cell.cell_type != "code" or not cell.source.strip():
+            continue
+        try:
+            module = ast.parse(_python_source(cell.source))
+        except (SyntaxError, ValueError) as error:
+            report.unparsable.append((index, f"{type(error).__name__}: {error}"))
+            continue
+        report.tree.append((index, module))
+        for statement in module.body:
+            for name in _bound_names(statement):
+                report.top_level.setdefault(name, []).append(statement)
+        for node in ast.walk(module):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.asname:
+                        report.bindings.setdefault(alias.asname, set()).add(alias.name)
+                    else:
+                        root = alias.name.split(".")[0]
+                        report.bindings.setdefault(root, set()).add(root)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                for alias in node.names:
+                    if alias.name == "*":
+                        report.star_imports.add(node.module)
+                    else:
+                        report.bindings.setdefault(alias.asname or alias.name, set()).add(
+                            f"{node.module}.{alias.name}")
+    for _, module in report.tree:
+        _find_hazards(module, report)
+    return report
+
+
+def paths_of(expr, report):
+    """Dotted import paths an expression may refer to (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``)."""
+    if isinstance(expr, ast.Name):
+        return set(report.bindings.get(expr.id, ()))
+    if isinstance(expr, ast.Attribute):
+        return {f"{base}.{expr.attr}" for base in paths_of(expr.value, report)}
+    if isinstance(expr, ast.Subscript):
+        return {f"{base}[]" for base in paths_of(expr.value, report)}
+    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Name) and expr.func.id in ("getattr", "vars"):
+        bases = paths_of(expr.args[0], report) if expr.args else set()
+        if expr.func.id == "vars":
+            return {f"{base}.__dict__" for base in bases}
+        if len(expr.args) > 1 and isinstance(expr.args[1], ast.Constant) and isinstance(expr.args[1].value, str):
+            return {f"{base}.{expr.args[1].value}" for base in bases}
+    return set()
+
+
+def _is_ours(path):
+    return path == "q1course" or path.startswith("q1course.") or path.startswith("q1course[")
+
+
+def _is_sys_modules(path):
+    return path.startswith("sys.modules")
+
+
+def _find_hazards(module, report):
+    for node in ast.walk(module):
+        targets = []
+        if isinstance(node, (ast.Assign, ast.Delete)):
+            targets = node.targets
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        for target in targets:
+            for element in ast.walk(target):
+                if isinstance(element, (ast.Attribute, ast.Subscript)) and isinstance(element.ctx, (ast.Store, ast.Del)):
+                    for path in paths_of(element, report):
+                        if _is_ours(path) or _is_sys_modules(path):
+                            report.monkeypatches.append(f"line {node.lineno}: writes to {path}")
+        if isinstance(node, ast.Call):
+            func = node.func
+            name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
+            if name in ("setattr", "delattr") and node.args:
+                for path in paths_of(node.args[0], report):
+                    if _is_ours(path):
+                        report.monkeypatches.append(f"line {node.lineno}: {name} on {path}")
+            if isinstance(func, ast.Attribute) and func.attr in ("update", "pop", "__setitem__", "setdefault"):
+                if any(_is_sys_modules(p) or (_is_ours(p) and p.endswith("__dict__")) for p in paths_of(func.value, report)):
+                    report.monkeypatches.append(f"line {node.lineno}: modifies {ast.unparse(func.value)}")
+            for arg in node.args:
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and arg.value.startswith("q1course."):
+                    if name in ("patch", "object", "setattr"):
+                        report.monkeypatches.append(f"line {node.lineno}: patches {arg.value}")
+            if name in _DYNAMIC_CALLS:
+                report.dynamic.append(f"line {node.lineno}: calls {name}()")
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            modules = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+            for mod in modules:
+                if mod.split(".")[0] in _DYNAMIC_MODULES:
+                    report.dynamic.append(f"line {node.lineno}: imports {mod}")
+                if mod.startswith("q1course.grading") and mod != "q1course.grading.selfcheck":
+                    if not (isinstance(node, ast.ImportFrom) and all(a.name == "selfcheck" for a in node.names)):
+                        report.monkeypatches.append(f"line {node.lineno}: imports the grader ({mod})")
+
+
+def _free_names(statement):
+    """Names a top-level statement reads from the notebook's globals.
+
+    Inside a function, its parameters and the names it assigns are local (nested functions are
+    folded into the outer one, which can only over-report, never miss a global).
+    """
+    loaded = {n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        return loaded
+    local = set()
+    declared_global = set()
+    for node in ast.walk(statement):
+        if isinstance(node, ast.arg):
+            local.add(node.arg)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, (ast.Store, ast.Del)):
+            local.add(node.id)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            local.update((a.asname or a.name).split(".")[0] for a in node.names)
+        elif isinstance(node, (ast.Global, ast.Nonlocal)):
+            declared_global.update(node.names)
+    if isinstance(statement, ast.ClassDef):
+        return loaded  # class bodies see globals for names they also assign: be conservative
+    return loaded - (local - declared_global)
+
+
+def _closure(name, report):
+    """Top-level statements that defining and running ``name`` can reach."""
+    seen, todo, statements = set(), [name], []
+    while todo:
+        current = todo.pop()
+        if current in seen:
+            continue
+        seen.add(current)
+        for statement in report.top_level.get(current, []):
+            statements.append(statement)
+            todo.extend(_free_names(statement))
+    return statements
+
+
+def uses_of(name, forbidden, report):
+    """Forbidden dotted paths that ``name`` (a notebook-level function or class) reaches.
+
+    Parameters
+    ----------
+    name : str
+        The graded function's name.
+    forbidden : iterable of str
+        Dotted paths such as ``"q1course.vision.hsv_mask"`` or ``"cv2.cvtColor"``. A q1course path
+        also matches the same attribute reached through any q1course module (re-exports).
+    report : Report
+    """
+    forbidden = set(forbidden)
+    ours = {path.rsplit(".", 1)[1] for path in forbidden if _is_ours(path)}
+    user_defined = {n for n, stmts in report.top_level.items()
+                    if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)}
+    found = set()
+
+    def hit(path):
+        if path in forbidden:
+            return True
+        return _is_ours(path) and path.rsplit(".", 1)[-1] in ours
+
+    for statement in _closure(name, report):
+        for node in ast.walk(statement):
+            if isinstance(node, (ast.Name, ast.Attribute, ast.Call)):
+                found.update(p for p in paths_of(node, report) if hit(p))
+            if isinstance(node, ast.Name) and node.id not in user_defined and node.id in ours:
+                if any(_is_ours(module) for module in report.star_imports):
+                    found.add(f"{node.id} (star import)")
+            if isinstance(node, ast.ImportFrom) and node.module:
+                found.update(f"{node.module}.{a.name}" for a in node.names if hit(f"{node.module}.{a.name}"))
+    return sorted(found)

@@ -1,0 +1,124 @@
+"""What a graded task is, how its cases are run, and which tasks each exercise notebook has.
+
+A :class:`Task` names the student's function, its points, the reference paths its solution may
+not call, and builds its hidden :class:`Case` s in the grader's process, where the expected
+answers are computed from q1course. ``check(returned, case)`` compares one returned value (plain
+data decoded from JSON) with the case and explains a failure without revealing the answer.
+"""
+
+import importlib
+import json
+from dataclasses import dataclass
+from importlib import resources
+from typing import Callable
+
+LESSONS = {
+    "01_hsv_segmentation": "q1course.grading.lesson01",
+    "02_centroid": "q1course.grading.lesson02",
+}
+"""Exercise notebook stem -> module defining its ``TASKS``."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One hidden case: a label the student may see, the inputs, and the expected answer."""
+
+    label: str
+    args: tuple
+    expected: object = None
+
+
+@dataclass
+class Outcome:
+    """How a task went: cases passed out of cases run, and why points were lost."""
+
+    passed: int
+    total: int
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Task:
+    """A graded task of an exercise notebook.
+
+    Attributes
+    ----------
+    id : str
+        Column name in the gradebook, ``"<lesson number>.<function>"``.
+    function : str
+        Name of the student's function (or class) in the notebook.
+    points : int
+    cases : callable
+        ``cases() -> list[Case]``, computed in the grader's process.
+    check : callable
+        ``check(returned, case) -> None`` when right, else a reason (no expected values in it).
+    forbidden : tuple of str
+        Dotted paths a solution may not reach (the reference it re-implements).
+    run : callable, optional
+        ``run(task, caller) -> Outcome`` for tasks that are not "call once per case".
+    """
+
+    id: str
+    function: str
+    points: int
+    cases: Callable
+    check: Callable = None
+    forbidden: tuple = ()
+    run: Callable = None
+    call_timeout: float = None  # seconds per call when the task needs more than the default
+
+    def grade(self, caller):
+        return (self.run or run_cases)(self, caller)
+
+
+def run_cases(task, caller):
+    """Call the student's function once per case; a timeout or a dead kernel ends the task."""
+    cases = task.cases()
+    passed, failures = 0, []
+    for number, case in enumerate(cases, 1):
+        status, value = caller(task.function, case.args, timeout=task.call_timeout)
+        if status == "missing":
+            return Outcome(0, len(cases), value)
+        if status == "ok":
+            problem = task.check(value, case)
+            if problem is None:
+                passed += 1
+                continue
+        else:
+            problem = value
+        failures.append(f"case {number} ({case.label}): {problem}")
+        if status in ("timeout", "died"):
+            break
+    reason = ""
+    if failures:
+        more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
+        reason = f"{passed} of {len(cases)} cases right; first wrong: {failures[0]}{more}"
+    return Outcome(passed, len(cases), reason)
+
+
+def load_cases(lesson):
+    """The hidden case data of ``lesson`` (package data, read in the grader's process only)."""
+    text = resources.files("q1course.grading").joinpath("cases", f"{lesson}.json").read_text()
+    return json.loads(text)
+
+
+def tasks_of(lesson):
+    """The tasks of exercise notebook ``lesson`` (e.g. ``"01_hsv_segmentation"``)."""
+    if lesson not in LESSONS:
+        raise ValueError(f"lesson must be one of {sorted(LESSONS)}, got {lesson!r}")
+    return importlib.import_module(LESSONS[lesson]).TASKS
+
+
+def describe(value):
+    """A short description of a returned value's type and shape (never its contents)."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} and dtype {value.dtype}"
+    if isinstance(value, dict) and "__object__" in value:
+        return f"a {value['__object__']} object"
+    if isinstance(value, dict):
+        return f"a dict with keys {sorted(value)[:6]}"
+    if isinstance(value, list):
+        return f"a sequence of {len(value)} items"
+    return f"a {type(value).__name__}"
