@@ -9,6 +9,7 @@ images (:mod:`q1course.images`) and return one row per image, ready for
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from q1course import camera, images, vision
@@ -73,7 +74,44 @@ def mask_scores(predicted, truth):
                       true_positives=tp, false_positives=fp, false_negatives=fn)
 
 
-def segmentation_table(ranges=vision.RED, kernel_size=5, names=None):
+def add_sensor_noise(bgr, sigma, seed=0, correlation_px=0.0):
+    """``bgr`` with seeded Gaussian noise of standard deviation ``sigma`` (grey levels) per channel.
+
+    A rendered image is noise-free; a real camera's is not, least of all in dim light. A real
+    camera's noise is also not independent from pixel to pixel (demosaicing and denoising smear
+    it), which ``correlation_px`` imitates by blurring the noise field.
+
+    Parameters
+    ----------
+    bgr : ndarray, (H, W, 3) uint8
+    sigma : float
+        Standard deviation of the noise in grey levels (0..255 scale), >= 0.
+    seed : int
+        Seed of the noise, so the same call gives the same image.
+    correlation_px : float
+        Standard deviation in pixels of the Gaussian blur applied to the noise (0: independent
+        pixels); the blurred noise is rescaled to ``sigma``.
+
+    Returns
+    -------
+    ndarray, (H, W, 3) uint8
+        A new image (clipped to 0..255); ``sigma == 0`` returns a copy.
+    """
+    if not isinstance(bgr, np.ndarray) or bgr.dtype != np.uint8:
+        raise TypeError(f"bgr must be a uint8 numpy array, got {type(bgr).__name__}")
+    for name, value in (("sigma", sigma), ("correlation_px", correlation_px)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    if sigma == 0:
+        return bgr.copy()
+    noise = np.random.default_rng(seed).normal(0.0, 1.0, bgr.shape)
+    if correlation_px > 0:
+        noise = cv2.GaussianBlur(noise, (0, 0), correlation_px)
+        noise /= noise.std()
+    return np.clip(bgr + sigma * noise, 0, 255).astype(np.uint8)
+
+
+def segmentation_table(ranges=vision.RED, kernel_size=5, names=None, noise=0.0, seed=0, correlation_px=0.0):
     """Score the cleaned colour mask on every test image.
 
     Parameters
@@ -84,18 +122,23 @@ def segmentation_table(ranges=vision.RED, kernel_size=5, names=None):
         Open/close kernel side in pixels (odd).
     names : list of str, optional
         Test images to score (default all, see :func:`q1course.images.names`).
+    noise, seed, correlation_px : float, int, float
+        Sensor noise added first (:func:`add_sensor_noise`): standard deviation in grey levels,
+        seed, and correlation length in pixels; ``noise=0`` (default) scores the clean renders.
 
     Returns
     -------
     list of dict
-        Per image: ``image``, ``lighting``, ``marked_px`` (pixels the mask marks), ``ball_px``
+        Per image: ``image``, ``lighting``, ``raw_px`` (pixels the colour threshold marks before
+        cleaning), ``marked_px`` (pixels the mask marks), ``ball_px``
         (true visible ball pixels), ``precision``, ``recall``, ``iou``.
     """
     rows = []
     for name in names or images.names():
-        mask = vision.clean_mask(vision.hsv_mask(images.load(name), ranges), kernel_size)
-        scores = mask_scores(mask, images.load_mask(name))
+        raw = vision.hsv_mask(add_sensor_noise(images.load(name), noise, seed, correlation_px), ranges)
+        scores = mask_scores(vision.clean_mask(raw, kernel_size), images.load_mask(name))
         rows.append({"image": name, "lighting": images.ground_truth(name).lighting,
+                     "raw_px": int(np.count_nonzero(raw)),
                      "marked_px": scores.true_positives + scores.false_positives,
                      "ball_px": scores.true_positives + scores.false_negatives,
                      "precision": scores.precision, "recall": scores.recall, "iou": scores.iou})

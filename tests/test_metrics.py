@@ -90,3 +90,30 @@ def test_figures_draw():
         matplotlib.pyplot.close(figure)
     with pytest.raises(ValueError, match="titles"):
         viz.show_images([np.zeros((2, 2), np.uint8)], ["a", "b"])
+
+
+def test_sensor_noise_has_the_asked_spread_and_is_seeded():
+    grey = np.full((200, 200, 3), 128, np.uint8)
+    noisy = metrics.add_sensor_noise(grey, 8.0, seed=3)
+    assert noisy.dtype == np.uint8 and noisy.shape == grey.shape
+    assert (noisy.astype(float) - 128).std() == pytest.approx(8.0, rel=0.03)
+    assert np.array_equal(noisy, metrics.add_sensor_noise(grey, 8.0, seed=3))
+    assert not np.array_equal(noisy, metrics.add_sensor_noise(grey, 8.0, seed=4))
+    clean = metrics.add_sensor_noise(grey, 0)
+    assert np.array_equal(clean, grey) and clean is not grey
+    with pytest.raises(ValueError, match="sigma"):
+        metrics.add_sensor_noise(grey, -1)
+    with pytest.raises(ValueError, match="correlation_px"):
+        metrics.add_sensor_noise(grey, 1, correlation_px=float("nan"))
+
+
+def test_correlated_noise_keeps_its_spread_and_varies_smoothly():
+    grey = np.full((200, 200, 3), 128, np.uint8)
+    white = metrics.add_sensor_noise(grey, 8.0, seed=0).astype(float) - 128
+    smooth = metrics.add_sensor_noise(grey, 8.0, seed=0, correlation_px=1.5).astype(float) - 128
+    assert smooth.std() == pytest.approx(8.0, rel=0.05)
+
+    def neighbour_correlation(noise):
+        return np.corrcoef(noise[:, :-1, 0].ravel(), noise[:, 1:, 0].ravel())[0, 1]
+
+    assert abs(neighbour_correlation(white)) < 0.05 and neighbour_correlation(smooth) > 0.7
