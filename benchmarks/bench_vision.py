@@ -86,12 +86,34 @@ def bench_detector(repeats):
         got = None if target is None else (int(target.x), int(target.y))
         if got != expected:
             mismatches.append(name)
+    # Where the difference comes from: the colour mask (one 3-channel inRange for RED instead of
+    # two, see vision._hsv_mask) and what checking the inputs costs.
+    image = frames[0][1]
+    hsv_plain, hsv_ours, checks = [], [], []
+    boxes = vision._check_ranges(vision.RED)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+        cv2.bitwise_or(cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255])),
+                       cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255])))
+        t1 = time.perf_counter()
+        vision._hsv_mask(image, boxes)
+        t2 = time.perf_counter()
+        vision._check_bgr(image), vision._check_ranges(vision.RED)
+        vision._check_kernel_size(5), vision._check_min_area(0.0)
+        t3 = time.perf_counter()
+        hsv_plain.append(t1 - t0)
+        hsv_ours.append(t2 - t1)
+        checks.append(t3 - t2)
     ours_ms, plain_ms = _median_ms(ours), _median_ms(plain)
     print(f"detector at 640x480, {len(frames)} frame(s) x {repeats} repeats, "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread(s)")
     print(f"  vision.find_target      median {ours_ms:7.3f} ms")
     print(f"  article's plain pipeline median {plain_ms:7.3f} ms")
     print(f"  ratio find_target / plain   {ours_ms / plain_ms:.3f}  (must be <= 1.0)")
+    print(f"  colour mask alone: {_median_ms(hsv_ours):.3f} ms (one inRange, minus the hue gap) vs "
+          f"{_median_ms(hsv_plain):.3f} ms (two inRange + OR), ratio {_median_ms(hsv_ours) / _median_ms(hsv_plain):.3f}")
+    print(f"  input checks: {1e3 * _median_ms(checks):.1f} us per call")
     print(f"  same centroid as the article on {len(frames) - len(mismatches)}/{len(frames)} frames"
           + (f"; differs on {mismatches}" if mismatches else ""))
     return ours_ms / plain_ms
