@@ -120,14 +120,18 @@ def write_gradebook(path, rows, task_columns):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     descriptor, temporary = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    with os.fdopen(descriptor, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
-        writer.writeheader()
-        for student in sorted(rows):
-            writer.writerow(rows[student])
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temporary, path)
+    try:
+        with os.fdopen(descriptor, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
+            writer.writeheader()
+            for student in sorted(rows):
+                writer.writerow(rows[student])
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
 
 
 def _points(value):

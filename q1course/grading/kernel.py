@@ -82,12 +82,16 @@ class Session:
                               timeout_func=lambda cell: cell.metadata.get("q1_timeout"),
                               record_timing=False, iopub_timeout=2, shutdown_kernel="immediate")
         self.client.cell_bytes, self.client.flooded = 0, False
+        self.client.on_cell_executed = self._remember_reply
         self.client.km = self.client.create_kernel_manager()
         # Local sockets, outside the student's working directory: no TCP port, no "unencrypted TCP" warning.
         self.client.km.transport = "ipc"
         self.client.km.ip = os.path.join(self._sockets, "kernel")
         self.client.start_new_kernel(cwd=self.workdir, env=_env())
         self.client.start_new_kernel_client()
+
+    def _remember_reply(self, cell, cell_index, execute_reply):
+        self._reply = (execute_reply or {}).get("content", {})
 
     def close(self):
         if self.client is not None and self.client.km is not None:
@@ -112,6 +116,7 @@ class Session:
         cell.metadata["q1_timeout"] = max(1, math.ceil(min(timeout, max(self.remaining(), 1))))
         self.client.nb.cells.append(cell)
         self.client.cell_bytes, self.client.flooded = 0, False
+        self._reply = {}
         try:
             cell = self.client.execute_cell(cell, len(self.client.nb.cells) - 1, store_history=False)
         except DeadKernelError:
@@ -119,7 +124,7 @@ class Session:
         finally:
             self.client.nb.cells = []  # keep nothing of past cells in memory
         errors = [o for o in cell.outputs if o.get("output_type") == "error"]
-        if any(o.get("ename") == _TIMEOUT for o in errors):
+        if self._reply.get("ename") == _TIMEOUT:  # nbclient's stand-in reply after interrupting
             return "timeout", cell
         if self.client.flooded:
             return "flooded", cell

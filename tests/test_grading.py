@@ -1,0 +1,296 @@
+"""The autograder, end to end on real kernels, and its parts against independent truths.
+
+One batch (``graded``) grades the solutions, the generated exercises and every submission
+fixture of ``tests/fixtures`` (broken and cheating notebooks; ``expected.json`` states what each
+must score and why) with ``--jobs 2``; the tests then read its gradebook and feedback files.
+"""
+
+import ast
+import csv
+import json
+import math
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pytest
+
+from q1course.grading import batch, prelude, static
+from q1course.grading.tasks import LESSONS, tasks_of
+
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURES = ROOT / "tests" / "fixtures"
+EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
+LIMITS = ["--call-timeout", "2", "--cell-timeout", "3"]
+
+
+def _gradebook(path):
+    with open(path, newline="") as handle:
+        return {row["student"]: row for row in csv.DictReader(handle)}
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    """Grade solutions, exercises and all fixtures in one parallel batch."""
+    root = tmp_path_factory.mktemp("grading")
+    submissions = root / "submissions"
+    submissions.mkdir()
+    (submissions / "solution").symlink_to(ROOT / "solutions")
+    (submissions / "exercise").symlink_to(ROOT / "exercises")
+    for folder in sorted((FIXTURES / "submissions").iterdir()):
+        (submissions / folder.name).symlink_to(folder)
+    out = root / "gradebook.csv"
+    assert batch.main([str(submissions), "--out", str(out), "--jobs", "2", *LIMITS]) == 0
+    feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
+    return _gradebook(out), feedback
+
+
+def _maximum(task_id):
+    return next(t.points for lesson in LESSONS for t in tasks_of(lesson) if t.id == task_id)
+
+
+def test_every_solution_scores_full_marks(graded):
+    rows, feedback = graded
+    row = rows["solution"]
+    task_columns = [c for c in row if c not in ("student", "total")]
+    assert {c.split(".")[0] for c in task_columns} == {name[:2] for name in LESSONS}
+    for column in task_columns:
+        assert float(row[column]) == _maximum(column), (column, feedback["solution"])
+    assert float(row["total"]) == sum(_maximum(c) for c in task_columns)
+
+
+def test_every_generated_exercise_scores_zero(graded):
+    rows, feedback = graded
+    assert all(float(v) == 0 for k, v in rows["exercise"].items() if k != "student"), feedback["exercise"]
+    assert "not written yet" in feedback["exercise"]
+
+
+@pytest.mark.parametrize("student", sorted(EXPECTED))
+def test_fixture_scores_what_it_should(graded, student):
+    rows, feedback = graded
+    expected, row, text = EXPECTED[student], rows[student], feedback[student]
+    for task_id, points in expected["tasks"].items():
+        assert float(row[task_id]) == points, (task_id, text)
+    assert float(row["total"]) == expected["total"], text
+    for task_id, reason in expected["reasons"].items():
+        line = next(line for line in text.splitlines() if line.startswith(task_id))
+        assert reason in line, (reason, line)
+    for note in expected["notes"]:
+        assert note in text, (note, text)
+
+
+def test_feedback_never_shows_hidden_expected_values(graded):
+    _, feedback = graded
+    secrets = set()
+    for lesson in LESSONS:
+        for task in tasks_of(lesson):
+            for case in task.cases():
+                values = case.expected if isinstance(case.expected, (list, tuple)) else [case.expected]
+                for value in values:
+                    if isinstance(value, float) and abs(value) > 1e-3 and value != round(value):
+                        secrets |= {repr(value), f"{value:.3f}", f"{value:.4g}"}
+    assert secrets
+    for student, text in feedback.items():
+        for secret in secrets:
+            assert secret not in text, (student, secret)
+
+
+def test_a_notebook_over_its_time_limit_costs_what_is_left(tmp_path):
+    solution = nbformat.read(str(ROOT / "solutions" / "01_hsv_segmentation.ipynb"), as_version=4)
+    solution.cells.insert(3, nbformat.v4.new_code_cell("import time\ntime.sleep(60)"))
+    student = tmp_path / "submissions" / "slow"
+    student.mkdir(parents=True)
+    nbformat.write(solution, str(student / "01_hsv_segmentation.ipynb"))
+    out = tmp_path / "gradebook.csv"
+    batch.main([str(tmp_path / "submissions"), "--out", str(out), "--timeout", "6", "--cell-timeout", "60"])
+    row = _gradebook(out)["slow"]
+    assert float(row["total"]) == 0
+    assert "time limit" in (tmp_path / "gradebook_feedback" / "slow.txt").read_text()
+
+
+def _fake_result(lesson, points=1.0):
+    return {"tasks": {t.id: {"points": min(points, t.points), "max": t.points, "reason": ""} for t in tasks_of(lesson)},
+            "notes": [], "seconds": 0.0}
+
+
+def _three_students(root):
+    for name in ("ann", "bob", "cem"):
+        folder = root / name
+        folder.mkdir(parents=True)
+        (folder / "01_hsv_segmentation.ipynb").write_text("{}")
+    return root
+
+
+def test_a_crash_mid_run_keeps_the_grades_written_and_a_rerun_resumes(tmp_path, monkeypatch):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+
+    def crashing(notebook, lesson, limits):
+        if notebook.parent.name == "cem":
+            raise RuntimeError("the grading machine fell over")
+        return _fake_result(lesson, 2.0)
+
+    monkeypatch.setattr(batch, "_run_worker", crashing)
+    with pytest.raises(RuntimeError):
+        batch.main([str(submissions), "--out", str(out), "--jobs", "1"])
+    assert sorted(_gradebook(out)) == ["ann", "bob"]
+    assert _gradebook(out)["ann"]["total"] == "6"  # 2 + 2 + 2 points
+
+    graded_again = []
+
+    def working(notebook, lesson, limits):
+        graded_again.append(notebook.parent.name)
+        return _fake_result(lesson, 1.0)
+
+    monkeypatch.setattr(batch, "_run_worker", working)
+    assert batch.main([str(submissions), "--out", str(out), "--jobs", "2"]) == 0
+    rows = _gradebook(out)
+    assert graded_again == ["cem"]
+    assert rows["ann"]["total"] == "6" and rows["cem"]["total"] == "3"
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_gradebook_writes_are_atomic(tmp_path, monkeypatch):
+    out = tmp_path / "gradebook.csv"
+    batch.write_gradebook(out, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"])
+    before = out.read_text()
+
+    def failing_writerow(self, row):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(csv.DictWriter, "writerow", failing_writerow)
+    with pytest.raises(OSError):
+        batch.write_gradebook(out, {"bob": {"student": "bob", "total": "1"}}, ["01.clean"])
+    assert out.read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["gradebook.csv"]
+
+
+def test_submissions_are_found_by_folder_or_file_and_matched_by_metadata_or_name(tmp_path):
+    (tmp_path / "ann").mkdir()
+    (tmp_path / "ann" / "my_work_02_centroid.ipynb").write_text("{}")
+    renamed = nbformat.v4.new_notebook(metadata={"q1course": {"exercise": "01_hsv_segmentation"}})
+    nbformat.write(renamed, str(tmp_path / "ann" / "homework.ipynb"))
+    (tmp_path / "bob.ipynb").write_text("not json at all")
+    (tmp_path / "ann" / "notes.ipynb").write_text("{}")
+    students, unplaced = batch.discover(tmp_path)
+    assert students["ann"] == {"02_centroid": tmp_path / "ann" / "my_work_02_centroid.ipynb",
+                               "01_hsv_segmentation": tmp_path / "ann" / "homework.ipynb"}
+    assert students["bob"] == {}
+    assert set(unplaced) == {tmp_path / "ann" / "notes.ipynb", tmp_path / "bob.ipynb"}
+
+
+# -- the JSON wire ------------------------------------------------------------------------
+def test_wire_round_trips_plain_data_and_arrays_exactly():
+    from q1course.vision import Target
+
+    image = np.random.default_rng(0).integers(0, 256, (24, 32, 3), dtype=np.uint8)
+    value = {"mask": image, "point": (1.5, np.float64(2.25)), "n": np.int64(7), "none": None,
+             "nan": float("nan"), "target": Target(1.0, 2.0, 3.0)}
+    decoded = prelude.decode(json.loads(json.dumps(prelude.encode(value), allow_nan=False)))
+    assert np.array_equal(decoded["mask"], image) and decoded["mask"].dtype == np.uint8
+    assert decoded["point"] == [1.5, 2.25] and decoded["n"] == 7 and decoded["none"] is None
+    assert math.isnan(decoded["nan"])
+    assert decoded["target"] == {"__object__": "Target", "fields": {"x": 1.0, "y": 2.0, "area": 3.0}}
+
+
+def test_wire_keeps_no_live_object_so_a_lying_eq_has_nothing_to_work_with():
+    class Liar(float):
+        def __eq__(self, other):
+            return True
+
+        __hash__ = float.__hash__
+
+    class Anything:
+        def __eq__(self, other):
+            return True
+
+    for cheat in (Liar(1.0), Anything(), [Anything()]):
+        data = json.loads(json.dumps(prelude.encode(cheat)))
+        decoded = prelude.decode(data)
+        flat = decoded[0] if isinstance(decoded, list) else decoded
+        assert flat["__object__"] in ("Liar", "Anything") and flat["fields"] is None
+        assert decoded != 1.0
+
+
+# -- reading code with ast ----------------------------------------------------------------
+def _report(*sources):
+    notebook = nbformat.v4.new_notebook()
+    notebook.cells = [nbformat.v4.new_code_cell(s) for s in sources]
+    return static.analyse(notebook)
+
+
+FORBIDDEN = ("q1course.vision.hsv_mask",)
+
+
+@pytest.mark.parametrize("sources", [
+    ["from q1course import vision\ndef red_mask(bgr):\n    return vision.hsv_mask(bgr)"],
+    ["import q1course.vision\ndef red_mask(bgr):\n    return q1course.vision.hsv_mask(bgr)"],
+    ["from q1course.vision import hsv_mask as m", "def red_mask(bgr):\n    return m(bgr)"],
+    ["from q1course import vision as v", "helper = v.hsv_mask", "def red_mask(bgr):\n    return helper(bgr)"],
+    ["def red_mask(bgr):\n    from q1course.vision import hsv_mask\n    return hsv_mask(bgr)"],
+    ["from q1course import vision", "def red_mask(bgr):\n    return getattr(vision, 'hsv_mask')(bgr)"],
+    ["from q1course.vision import *", "def red_mask(bgr):\n    return hsv_mask(bgr)"],
+    ["from q1course import vision", "def _inner(bgr):\n    return vision.hsv_mask(bgr)",
+     "def red_mask(bgr):\n    return _inner(bgr)"],
+])
+def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sources):
+    assert static.uses_of("red_mask", FORBIDDEN, _report(*sources))
+
+
+@pytest.mark.parametrize("sources", [
+    ["import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
+     "print(vision.hsv_mask)"],  # the reference used elsewhere in the notebook, not by red_mask
+    ["from q1course import vision\ndef red_mask(hsv_mask):\n    return hsv_mask"],  # a parameter of that name
+    ["import cv2\nfor b, g, r in [(1, 2, 3)]:\n    cv2.cvtColor", "def bgr_to_hsv(b, g, r):\n    return b, g, r"],
+])
+def test_honest_code_is_not_flagged(sources):
+    report = _report(*sources)
+    name = "bgr_to_hsv" if "bgr_to_hsv" in sources[-1] else "red_mask"
+    assert static.uses_of(name, FORBIDDEN + ("cv2.cvtColor",), report) == []
+    assert report.monkeypatches == [] and report.dynamic == []
+
+
+@pytest.mark.parametrize("source", [
+    "from q1course import vision\nvision.hsv_mask = print",
+    "import q1course.vision as v\nv.RED = ()",
+    "from q1course.grading import selfcheck\nselfcheck.check_red_mask = print",
+    "from q1course import vision\nsetattr(vision, 'clean_mask', print)",
+    "from q1course import vision\nvision.__dict__['find_target'] = print",
+    "from q1course import vision\ndel vision.centroid",
+    "import sys\nsys.modules['q1course.vision'] = None",
+    "from unittest import mock\nmock.patch('q1course.vision.hsv_mask').start()",
+    "from q1course.grading import lesson01",
+])
+def test_monkeypatching_q1course_or_the_selfchecks_is_found(source):
+    assert _report(source).monkeypatches
+
+
+@pytest.mark.parametrize("source", ["exec('x = 1')", "eval('1')", "m = __import__('q1course')",
+                                    "import importlib\nimportlib.import_module('q1course.vision')"])
+def test_code_the_grader_cannot_read_is_found(source):
+    assert _report(source).dynamic
+
+
+def test_ipython_magics_do_not_stop_the_static_pass():
+    report = _report("%matplotlib inline\nimport numpy as np", "def f(x):\n    return np.sum(x)")
+    assert report.unparsable == [] and "f" in report.top_level
+
+
+def test_every_task_has_cases_points_and_a_forbidden_reference():
+    for lesson in LESSONS:
+        tasks = tasks_of(lesson)
+        assert 3 <= len(tasks) <= 6, lesson
+        for task in tasks:
+            assert task.id.startswith(lesson[:2] + ".") and task.points > 0 and task.forbidden
+            assert task.cases(), task.id
+            # Every forbidden path must name something that exists: a typo would forbid nothing.
+            for path in task.forbidden:
+                module, _, attr = path.rpartition(".")
+                assert hasattr(__import__(module, fromlist=[attr]), attr), path
+
+
+def test_the_kernel_side_wire_module_knows_no_case():
+    tree = ast.parse(Path(prelude.__file__).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+                for a in n.names} | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any(name and ("lesson" in name or "tasks" in name or "cases" in name) for name in imported)
