@@ -255,7 +255,7 @@ def _centroid_tolerance(distance_m):
     """How far (pixels) the detector's centroid may sit from the ball's visible-pixel centroid.
 
     The colour threshold sees the lit part of the ball: its shaded underside falls below V = 100
-    and is lost (recall 0.5..0.8 on these assets, see notebook 01). Losing the lower half of a disc
+    and is lost (recall about 0.5 to 0.8 on these assets, see notebook 01). Losing the lower half of a disc
     of radius r moves the centroid of what is left by 4 r / (3 pi) ~ 0.42 r, so allow 0.5 r, with r
     the ball's projected radius fx * 0.04 m / distance (from the geometry, not from the detector);
     plus 1 px because the contour runs through boundary pixel centres.
@@ -273,16 +273,32 @@ def test_ground_truth_matches_its_masks():
             assert cols.mean() == pytest.approx(truth["centroid_x"]) and rows.mean() == pytest.approx(truth["centroid_y"])
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0])
+LIT = [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0 and GROUND_TRUTH[n]["lighting"] >= 1.0]
+DIM = [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0 and GROUND_TRUTH[n]["lighting"] < 1.0]
+
+
+@pytest.mark.parametrize("name", LIT)
 def test_find_target_near_the_ground_truth_centroid(name):
     truth = GROUND_TRUTH[name]
     target = vision.find_target(load(name))
-    if truth["lighting"] < 1.0 and target is None:
-        pytest.xfail("dim light: the ball's V falls below the article's fixed threshold of 100")
     assert target is not None
     error = math.hypot(target.x - truth["centroid_x"], target.y - truth["centroid_y"])
     assert error <= _centroid_tolerance(truth["distance_m"]), f"{name}: {error:.1f} px off"
     assert target.area <= truth["area_px"]  # the detector never sees more ball than there is
+
+
+@pytest.mark.parametrize("name", DIM)
+def test_dim_light_puts_the_ball_below_the_articles_value_threshold(name):
+    # What lesson 1 teaches: in dim light every ball pixel has V < 100, so the article's RED
+    # finds nothing; a lower V bound finds the ball where the ground truth has it.
+    value = cv2.cvtColor(load(name), cv2.COLOR_BGR2HSV)[:, :, 2][load_mask(name)]
+    assert value.max() < 100
+    assert vision.find_target(load(name)) is None
+    dark_red = [((0, 100, 20), (10, 255, 255)), ((160, 100, 20), (179, 255, 255))]
+    target = vision.find_target(load(name), ranges=dark_red)
+    truth = GROUND_TRUTH[name]
+    assert math.hypot(target.x - truth["centroid_x"], target.y - truth["centroid_y"]) <= \
+        _centroid_tolerance(truth["distance_m"])
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0])
