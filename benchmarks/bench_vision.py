@@ -4,8 +4,9 @@ Prints, from one run (figures are only ever compared within a run, never asserte
 
 1. ``vision.find_target`` at 640x480 next to the article's ``color_detector`` written plainly with
    the same OpenCV calls, as median milliseconds per frame and their ratio (must be <= 1.0:
-   checking inputs may not cost more than the work). Calls alternate between the two so that
-   machine load hits both alike.
+   checking inputs may not cost more than the work). Calls alternate between the two, and which
+   goes first, so that machine load and cache warmth hit both alike. Then where the difference
+   comes from: the colour mask alone, and the input checks.
 2. The robot camera's render time through ``sim.World`` at 640x480 and 320x240, with the ratio.
 
 Run: ``.venv/bin/python benchmarks/bench_vision.py`` (add ``--quick`` for fewer repetitions).
@@ -71,15 +72,18 @@ def bench_detector(repeats):
     for _, image in frames:  # warm-up (first calls allocate and initialise OpenCV's kernels)
         vision.find_target(image)
         article_detector(image)
-    for _ in range(repeats):
+    for repeat in range(repeats):
         for _, image in frames:
-            t0 = time.perf_counter()
-            vision.find_target(image)
-            t1 = time.perf_counter()
-            article_detector(image)
-            t2 = time.perf_counter()
-            ours.append(t1 - t0)
-            plain.append(t2 - t1)
+            # Alternate which goes first: the second call finds the image already in the CPU's
+            # cache, which is worth several percent at this size.
+            pair = (vision.find_target, article_detector) if repeat % 2 else (article_detector, vision.find_target)
+            times = []
+            for function in pair:
+                start = time.perf_counter()
+                function(image)
+                times.append(time.perf_counter() - start)
+            ours.append(times[pair.index(vision.find_target)])
+            plain.append(times[pair.index(article_detector)])
     mismatches = []
     for name, image in frames:
         target, expected = vision.find_target(image), article_detector(image)
@@ -88,31 +92,40 @@ def bench_detector(repeats):
             mismatches.append(name)
     # Where the difference comes from: the colour mask (one 3-channel inRange for RED instead of
     # two, see vision._hsv_mask) and what checking the inputs costs.
-    image = frames[0][1]
     hsv_plain, hsv_ours, checks = [], [], []
     boxes = vision._check_ranges(vision.RED)
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+
+    def plain_mask(image):
         hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
-        cv2.bitwise_or(cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255])),
-                       cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255])))
-        t1 = time.perf_counter()
-        vision._hsv_mask(image, boxes)
-        t2 = time.perf_counter()
-        vision._check_bgr(image), vision._check_ranges(vision.RED)
-        vision._check_kernel_size(5), vision._check_min_area(0.0)
-        t3 = time.perf_counter()
-        hsv_plain.append(t1 - t0)
-        hsv_ours.append(t2 - t1)
-        checks.append(t3 - t2)
+        return cv2.bitwise_or(cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255])),
+                              cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255])))
+
+    def our_mask(image):
+        return vision._hsv_mask(image, boxes)
+
+    for repeat in range(repeats):
+        for _, image in frames:
+            pair = (our_mask, plain_mask) if repeat % 2 else (plain_mask, our_mask)
+            times = []
+            for function in pair:
+                start = time.perf_counter()
+                function(image)
+                times.append(time.perf_counter() - start)
+            hsv_ours.append(times[pair.index(our_mask)])
+            hsv_plain.append(times[pair.index(plain_mask)])
+            start = time.perf_counter()
+            vision._check_bgr(image), vision._check_ranges(vision.RED)
+            vision._check_kernel_size(5), vision._check_min_area(0.0)
+            checks.append(time.perf_counter() - start)
     ours_ms, plain_ms = _median_ms(ours), _median_ms(plain)
     print(f"detector at 640x480, {len(frames)} frame(s) x {repeats} repeats, "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread(s)")
     print(f"  vision.find_target      median {ours_ms:7.3f} ms")
     print(f"  article's plain pipeline median {plain_ms:7.3f} ms")
     print(f"  ratio find_target / plain   {ours_ms / plain_ms:.3f}  (must be <= 1.0)")
-    print(f"  colour mask alone: {_median_ms(hsv_ours):.3f} ms (one inRange, minus the hue gap) vs "
-          f"{_median_ms(hsv_plain):.3f} ms (two inRange + OR), ratio {_median_ms(hsv_ours) / _median_ms(hsv_plain):.3f}")
+    mask_ours, mask_plain = _median_ms(hsv_ours), _median_ms(hsv_plain)
+    print(f"  colour mask alone: {mask_ours:.3f} ms (one inRange, minus the hue gap) vs "
+          f"{mask_plain:.3f} ms (two inRange + OR), ratio {mask_ours / mask_plain:.3f}")
     print(f"  input checks: {1e3 * _median_ms(checks):.1f} us per call")
     print(f"  same centroid as the article on {len(frames) - len(mismatches)}/{len(frames)} frames"
           + (f"; differs on {mismatches}" if mismatches else ""))

@@ -39,7 +39,8 @@ class Intrinsics:
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a positive int number of pixels, got {value!r}")
-        if isinstance(fovy_deg, bool) or not (isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
+        if isinstance(fovy_deg, bool) or not (
+                isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
             raise ValueError(f"fovy_deg must be a field of view in degrees in (0, 180), got {fovy_deg!r}")
         f = (height / 2) / math.tan(math.radians(fovy_deg) / 2)
         return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=int(width), height=int(height))

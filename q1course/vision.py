@@ -70,6 +70,8 @@ def _check_mask(mask, name="mask"):
 
 
 def _check_ranges(ranges):
+    if ranges is RED:  # the default, already valid: skip the per-frame re-checking
+        return RED
     try:
         boxes = [HSVRange(tuple(int(v) for v in lower), tuple(int(v) for v in upper)) for lower, upper in ranges]
     except (TypeError, ValueError):

@@ -82,7 +82,8 @@ def hue_wheel(ranges=vision.RED, saturation=255, value=255):
     """
     figure, (wheel, strip) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=DPI, gridspec_kw={"width_ratios": [1, 1.6]})
     hues = np.arange(180)
-    colours = cv2.cvtColor(np.array([[[h, saturation, value] for h in hues]], np.uint8), cv2.COLOR_HSV2RGB)[0] / 255
+    hsv = np.array([[[h, saturation, value] for h in hues]], np.uint8)
+    colours = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0] / 255
     accepted = np.zeros(180, bool)
     for lower, upper in ranges:
         accepted[int(lower[0]):int(upper[0]) + 1] = True

@@ -255,10 +255,10 @@ def _centroid_tolerance(distance_m):
     """How far (pixels) the detector's centroid may sit from the ball's visible-pixel centroid.
 
     The colour threshold sees the lit part of the ball: its shaded underside falls below V = 100
-    and is lost (recall about 0.5 to 0.8 on these assets, see notebook 01). Losing the lower half of a disc
-    of radius r moves the centroid of what is left by 4 r / (3 pi) ~ 0.42 r, so allow 0.5 r, with r
-    the ball's projected radius fx * 0.04 m / distance (from the geometry, not from the detector);
-    plus 1 px because the contour runs through boundary pixel centres.
+    and is lost (recall about 0.5 to 0.8 on these assets, see notebook 01). Losing the lower half
+    of a disc of radius r moves the centroid of what is left by 4 r / (3 pi) ~ 0.42 r, so allow
+    0.5 r, with r the ball's projected radius fx * 0.04 m / distance (from the geometry, not from
+    the detector); plus 1 px because the contour runs through boundary pixel centres.
     """
     radius_px = camera.Q1_CAMERA.fx * BALL_RADIUS_M / distance_m
     return 1.0 + 0.5 * radius_px
@@ -270,7 +270,8 @@ def test_ground_truth_matches_its_masks():
         assert int(mask.sum()) == truth["area_px"], name
         if truth["area_px"]:
             rows, cols = np.nonzero(mask)
-            assert cols.mean() == pytest.approx(truth["centroid_x"]) and rows.mean() == pytest.approx(truth["centroid_y"])
+            assert cols.mean() == pytest.approx(truth["centroid_x"])
+            assert rows.mean() == pytest.approx(truth["centroid_y"])
 
 
 LIT = [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0 and GROUND_TRUTH[n]["lighting"] >= 1.0]
