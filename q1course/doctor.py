@@ -4,6 +4,7 @@ Prints the versions of the course's libraries, the OpenGL backend chosen for MuJ
 render from the robot camera with its time, and a PASS/FAIL line per check.
 """
 
+import argparse
 import importlib.metadata
 import platform
 import sys
@@ -78,6 +79,7 @@ def print_report(checks, file=None):
 
 def main(argv=None):
     """Entry point of ``q1course doctor``; returns the exit status (0 when every check passes)."""
+    argparse.ArgumentParser(prog="q1course doctor", description=__doc__.splitlines()[0]).parse_args(argv)
     checks = run_checks()
     print_report(checks)
     ok = all(check.ok for check in checks)

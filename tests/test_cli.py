@@ -1,0 +1,40 @@
+"""The ``q1course`` command and its doctor."""
+
+import subprocess
+import sys
+
+from q1course import doctor
+from q1course.__main__ import COMMANDS, main
+
+
+def test_unknown_command_is_refused_with_the_list(capsys):
+    assert main(["fly"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown command 'fly'" in err
+    assert all(name in err for name in COMMANDS)
+
+
+def test_no_command_prints_usage_and_fails(capsys):
+    assert main([]) == 2
+    assert "usage: q1course COMMAND" in capsys.readouterr().out
+
+
+def test_every_command_has_help():
+    for name in COMMANDS:
+        run = subprocess.run([sys.executable, "-m", "q1course", name, "--help"], capture_output=True, text=True)
+        assert run.returncode == 0, (name, run.stderr)
+        assert "usage:" in run.stdout
+
+
+def test_doctor_passes_here_and_exits_cleanly():
+    run = subprocess.run([sys.executable, "-m", "q1course", "doctor"], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "FAIL" not in run.stdout and "All checks passed." in run.stdout
+    assert run.stderr == ""  # renderers closed: no EGL traceback at exit
+
+
+def test_doctor_reports_a_failed_check(monkeypatch, capsys):
+    monkeypatch.setattr(doctor, "PACKAGES", ("numpy", "no-such-package-q1"))
+    assert doctor.main([]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  packages installed" in out and "no-such-package-q1 MISSING" in out
