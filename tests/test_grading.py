@@ -294,3 +294,41 @@ def test_the_kernel_side_wire_module_knows_no_case():
     imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
                 for a in n.names} | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     assert not any(name and ("lesson" in name or "tasks" in name or "cases" in name) for name in imported)
+
+
+# -- the stop-at-the-ball rule, on hand-made ground truth -----------------------------------
+def _episode(distance_end=0.3, robot_drift=0.0, turn=0.0, ball_moved=0.0, bearing_end=0.0, frames=30):
+    from types import SimpleNamespace
+
+    x = np.linspace(0.0, 1.0, frames)
+    x[-15:] = 1.0 + np.linspace(0.0, robot_drift, 15)
+    yaw = np.zeros(frames)
+    yaw[-15:] = np.linspace(0.0, turn, 15)
+    ball_x = np.full(frames, 1.0 + distance_end)
+    ball_x[-1] += ball_moved
+    distance = ball_x - x
+    return SimpleNamespace(robot_x=x, robot_y=np.zeros(frames), robot_yaw=yaw, ball_x=ball_x,
+                           ball_y=np.zeros(frames), distance=distance, bearing=np.full(frames, bearing_end))
+
+
+@pytest.mark.parametrize("changes, verdict", [
+    ({}, None),
+    ({"distance_end": 0.5}, "from the ball"),
+    ({"robot_drift": 0.05}, "still moving"),
+    ({"turn": 1.0}, "still moving"),
+    ({"ball_moved": 0.1}, "pushed the ball"),
+    ({"bearing_end": 0.6}, "not facing it"),
+])
+def test_stopping_rule_accepts_only_a_still_robot_facing_an_unpushed_ball_nearby(changes, verdict):
+    from q1course.grading.stopping import judge
+
+    result = judge(_episode(**changes), camera_hz=15)
+    assert result is None if verdict is None else verdict in result
+
+
+def test_kernel_side_decoding_rebuilds_message_types_and_the_grader_side_does_not():
+    from q1course.vision import Target
+
+    data = json.loads(json.dumps(prelude.encode(Target(1.0, 2.0, 3.0))))
+    assert prelude.decode(data, live=True) == Target(1.0, 2.0, 3.0)
+    assert isinstance(prelude.decode(data), dict)

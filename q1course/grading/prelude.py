@@ -55,10 +55,19 @@ def encode(value, _depth=0):
     return {"__object__": type(value).__name__, "fields": None}
 
 
-def decode(data):
-    """Inverse of :func:`encode`: plain data back to numbers, lists, arrays and tagged dicts."""
+_LIVE = {"Target": "q1course.vision", "Twist": "q1course.controller"}
+"""Message types rebuilt as real objects for the student's code (kernel side only)."""
+
+
+def decode(data, live=False):
+    """Inverse of :func:`encode`: plain data back to numbers, lists, arrays and tagged dicts.
+
+    With ``live`` (the kernel decoding the grader's inputs), a tagged ``Target`` or ``Twist``
+    becomes the q1course dataclass, so the student's code can read ``target.x``; the grader
+    decodes results with ``live=False`` and so only ever holds plain data.
+    """
     if isinstance(data, list):
-        return [decode(item) for item in data]
+        return [decode(item, live) for item in data]
     if not isinstance(data, dict):
         return data
     if "__ndarray__" in data:
@@ -70,13 +79,17 @@ def decode(data):
     if "__float__" in data:
         return float(data["__float__"])
     if "__npscalar__" in data:
-        return decode(data["value"])
+        return decode(data["value"], live)
     if "__dict__" in data:
-        return {key: decode(item) for key, item in data["__dict__"].items()}
+        return {key: decode(item, live) for key, item in data["__dict__"].items()}
     if "__object__" in data:
         fields = data.get("fields")
-        return {"__object__": data["__object__"],
-                "fields": None if fields is None else {k: decode(v) for k, v in fields.items()}}
+        fields = None if fields is None else {k: decode(v, live) for k, v in fields.items()}
+        if live and data["__object__"] in _LIVE and fields is not None:
+            import importlib
+
+            return getattr(importlib.import_module(_LIVE[data["__object__"]]), data["__object__"])(**fields)
+        return {"__object__": data["__object__"], "fields": fields}
     raise ValueError(f"unknown tagged value with keys {sorted(data)}")
 
 
@@ -105,7 +118,7 @@ def call(name, args_json, instantiate=False):
         _publish({"status": "missing", "reason": f"`{name}` is a {type(target).__name__}, not a function"})
         return
     try:
-        args = [decode(arg) for arg in json.loads(args_json)]
+        args = [decode(arg, live=True) for arg in json.loads(args_json)]
         value = target(*args)
         if instantiate:
             namespace["__q1grade_instance__"] = value

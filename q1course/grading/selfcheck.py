@@ -175,3 +175,107 @@ def check_pixel_to_bearing(pixel_to_bearing):
                    ("positive (left is positive, like ROS yaw)", lambda v: v > 0),
                    ("half the horizontal field of view, 0.54396 rad", lambda v: abs(v - 0.543961) < 1e-5),
                ])
+
+
+def _twist_like(value):
+    return all(isinstance(getattr(value, name, None), (int, float)) for name in ("linear_x", "angular_z"))
+
+
+def check_article_command(article_command):
+    """Self-check for ``article_command(target_x) -> controller.Twist``."""
+    _run("article_command with the ball far left", "target_x=220 px (error +100 px)", article_command, (220,), [
+        ("a Twist with linear_x and angular_z", _twist_like),
+        ("turn left at the 1.0 rad/s limit (0.01 * 100 = 1.0)", lambda t: abs(t.angular_z - 1.0) < 1e-9),
+        ("slow, 0.05 m/s (|error| >= 30 px)", lambda t: abs(t.linear_x - 0.05) < 1e-9),
+    ])
+    _run("article_command with the ball nearly centred", "target_x=325 px (error -5 px)", article_command, (325,), [
+        ("turn right slowly: angular_z = 0.01 * -5 = -0.05 rad/s", lambda t: abs(t.angular_z + 0.05) < 1e-9),
+        ("fast, 0.2 m/s (|error| < 30 px)", lambda t: abs(t.linear_x - 0.2) < 1e-9),
+    ])
+
+
+def _numbers(value, count):
+    return (isinstance(value, (tuple, list)) and len(value) == count
+            and all(isinstance(v, (int, float, np.floating)) for v in value))
+
+
+def check_heading_margins(heading_margins):
+    """Self-check for ``heading_margins(kp, fx, delay) -> (pm_deg, crossover_rad_s, gain_margin)``."""
+    k, tau = 0.01 * 529.08, 0.05
+    _run("heading_margins of the article's gain at 50 ms", "kp=0.01 rad/s/px, fx=529.08 px, delay=0.05 s",
+         heading_margins, (0.01, 529.08, 0.05), [
+             ("a tuple of 3 numbers", lambda v: _numbers(v, 3)),
+             (f"crossover = K = kp * fx = {k:.3f} rad/s (within 1 %)", lambda v: abs(v[1] - k) < 0.01 * k),
+             (f"phase margin = 90 - K*tau*180/pi = {90 - math.degrees(k * tau):.2f} deg (within 0.5)",
+              lambda v: abs(v[0] - (90 - math.degrees(k * tau))) < 0.5),
+             (f"gain margin = pi / (2*K*tau) = {math.pi / (2 * k * tau):.3f} (a factor, within 1 %)",
+              lambda v: abs(v[2] - math.pi / (2 * k * tau)) < 0.01 * math.pi / (2 * k * tau)),
+         ])
+
+
+def check_max_stable_kp(max_stable_kp):
+    """Self-check for ``max_stable_kp(fx, delay) -> kp`` (rad/s per pixel)."""
+    first = {}
+
+    def remember(v):
+        first["kp"] = v
+        return isinstance(v, (int, float, np.floating)) and v > 0
+    _run("max_stable_kp at 40 ms", "fx=529.08 px, delay=0.04 s", max_stable_kp, (529.08, 0.04), [
+        ("a positive float (rad/s per pixel)", remember),
+        ("above the article's kp = 0.01 (it is stable at 40 ms)", lambda v: v > 0.01),
+    ])
+    _run("max_stable_kp at twice the latency", "fx=529.08 px, delay=0.08 s", max_stable_kp, (529.08, 0.08), [
+        ("half the limit at 40 ms (limit ~ 1 / delay)", lambda v: "kp" in first and abs(v - first["kp"] / 2) < 0.01 * v),
+    ])
+
+
+def check_choose_kp(choose_kp):
+    """Self-check for ``choose_kp(fx, delay) -> kp`` with at least 45 degrees of phase margin."""
+    fx, tau = 529.08, 0.05
+    _run("choose_kp at 50 ms", "fx=529.08 px, delay=0.05 s", choose_kp, (fx, tau), [
+        ("a positive float (rad/s per pixel)", lambda v: isinstance(v, (int, float, np.floating)) and v > 0),
+        ("phase margin 90 - kp*fx*tau*180/pi at least 45 deg", lambda v: 90 - math.degrees(v * fx * tau) >= 45 - 0.1),
+        ("below the stability limit pi / (2*fx*tau)", lambda v: v < math.pi / (2 * fx * tau)),
+    ])
+
+
+def check_wheel_speeds(wheel_speeds):
+    """Self-check for ``wheel_speeds(linear_x, angular_z, wheel_radius, track_width) -> (left, right)``."""
+    _run("wheel_speeds driving straight", "linear_x=0.1 m/s, angular_z=0, r=0.05 m, b=0.2 m", wheel_speeds,
+         (0.1, 0.0, 0.05, 0.2), [("a pair (left, right) of numbers", _pair),
+                                 ("both 0.1 / 0.05 = 2 rad/s", lambda v: abs(v[0] - 2) < 1e-9 and abs(v[1] - 2) < 1e-9)])
+    _run("wheel_speeds turning in place to the left", "linear_x=0, angular_z=1 rad/s, r=0.05 m, b=0.2 m",
+         wheel_speeds, (0.0, 1.0, 0.05, 0.2),
+         [("right wheel forward, left wheel backward, same speed", lambda v: v[1] > 0 and abs(v[0] + v[1]) < 1e-9)])
+
+
+def check_body_twist(body_twist):
+    """Self-check for ``body_twist(left, right, wheel_radius, track_width) -> (linear_x, angular_z)``."""
+    _run("body_twist with equal wheels", "left=right=2 rad/s, r=0.05 m, b=0.2 m", body_twist, (2.0, 2.0, 0.05, 0.2),
+         [("a pair (linear_x, angular_z) of numbers", _pair),
+          ("straight ahead at 0.1 m/s, no turn", lambda v: abs(v[0] - 0.1) < 1e-9 and abs(v[1]) < 1e-9)])
+    _run("body_twist with the right wheel faster", "left=1, right=3 rad/s, r=0.05 m, b=0.2 m", body_twist,
+         (1.0, 3.0, 0.05, 0.2), [("turning left (angular_z > 0)", lambda v: v[1] > 0)])
+
+
+def check_stop_at_ball(controller_class, seed=1):
+    """Self-check for ``StopAtBall``: one public simulated run (320 x 240 at 15 Hz, 10 s), judged by the rule."""
+    from q1course import loop, sim
+
+    from .stopping import judge
+
+    print(f"StopAtBall in the simulator\n  given:    static scenario, seed {seed}, 320x240 camera at 15 Hz, 10 s")
+    try:
+        with sim.World(seed=seed, width=320, height=240) as world:
+            episode = loop.follow(world, controller=controller_class(), duration=10.0, camera_hz=15)
+    except NotImplementedError:
+        print("  returned: nothing yet - it raises NotImplementedError (write it above)\n  ✗ not done")
+        return
+    except Exception as error:  # the student's own run: report whatever went wrong
+        print(f"  returned: the run raised {type(error).__name__}: {error}\n  ✗ fix the error first")
+        return
+    problem = judge(episode, 15)
+    print(f"  returned: ended {episode.distance[-1]:.2f} m from the ball (closest {episode.distance.min():.2f} m), "
+          f"target lost in {episode.frames_lost} of {episode.frames} frames")
+    print(f"  expected: stopped at the ball, facing it, without pushing it   {'ok' if problem is None else 'NO: ' + problem}")
+    print("  ✓ passes the self-check" if problem is None else "  ✗ not yet")

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 _DYNAMIC_CALLS = {"exec", "eval", "compile", "__import__", "run_cell", "run_cell_magic", "safe_execfile"}
 _DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
+_PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
 
 
 @dataclass
@@ -143,8 +144,8 @@ def _find_hazards(module, report):
             for mod in modules:
                 if mod.split(".")[0] in _DYNAMIC_MODULES:
                     report.dynamic.append(f"line {node.lineno}: imports {mod}")
-                if mod.startswith("q1course.grading") and mod != "q1course.grading.selfcheck":
-                    if not (isinstance(node, ast.ImportFrom) and all(a.name == "selfcheck" for a in node.names)):
+                if mod.startswith("q1course.grading") and mod.split(".")[2:3] not in ([n] for n in _PUBLIC_GRADING):
+                    if not (isinstance(node, ast.ImportFrom) and all(a.name in _PUBLIC_GRADING for a in node.names)):
                         report.monkeypatches.append(f"line {node.lineno}: imports the grader ({mod})")
 
 

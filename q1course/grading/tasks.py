@@ -15,6 +15,8 @@ from typing import Callable
 LESSONS = {
     "01_hsv_segmentation": "q1course.grading.lesson01",
     "02_centroid": "q1course.grading.lesson02",
+    "03_p_control_analysis": "q1course.grading.lesson03",
+    "04_closed_loop_sim": "q1course.grading.lesson04",
 }
 """Exercise notebook stem -> module defining its ``TASKS``."""
 

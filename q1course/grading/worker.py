@@ -67,7 +67,7 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
     notes += [f"cell {i + 1} is not valid Python ({msg[:100]})" for i, msg in report.unparsable]
     if report.monkeypatches or report.dynamic:
         what = (report.monkeypatches + report.dynamic)[0]
-        kind = "modifies q1course or the self-checks" if report.monkeypatches else "runs code the grader cannot read"
+        kind = "tampers with q1course, the grader or the self-checks" if report.monkeypatches else "runs code the grader cannot read"
         return {"tasks": _zero(tasks, f"the notebook {kind} ({what}); it earns nothing"),
                 "notes": notes, "seconds": time.monotonic() - started}
 
