@@ -79,7 +79,11 @@ def _run_worker(notebook, lesson, limits):
                                    start_new_session=True)
         try:
             _, stderr = process.communicate(timeout=limits["timeout"] + 60)
-            failure = None if process.returncode == 0 else f"the grader's worker failed (exit {process.returncode})"
+            if process.returncode != 0:
+                last = stderr.decode("utf-8", "replace").strip().splitlines()[-1:] or [""]
+                failure = f"the grader's worker failed (exit {process.returncode}): {last[0][:200]}"
+            else:
+                failure = None
         except subprocess.TimeoutExpired:
             os.killpg(process.pid, signal.SIGKILL)
             process.communicate()
