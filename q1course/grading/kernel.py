@@ -23,6 +23,8 @@ from . import prelude
 
 _TIMEOUT = "Q1GradeTimeout"
 _PRELUDE = Path(prelude.__file__).read_text()
+_NO_EXIT = ("def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
+            "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit")
 MAX_CELL_OUTPUT = 1_000_000  # bytes a student cell may print before the rest is dropped
 
 
@@ -142,6 +144,9 @@ class Session:
         """Start the kernel and run the notebook's cells; return notes about what went wrong."""
         for _ in range(4):
             self._boot()
+            # exit() in a cell would stop the kernel a moment later, in the middle of grading:
+            # make it end only its cell, like sys.exit().
+            self._execute(_NO_EXIT, 10)
             culprit = self._run_cells()
             if culprit is None:
                 break
