@@ -8,6 +8,8 @@
     <quality shadowsize="0"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0.05 0.05 0.05"/>
     <global offwidth="640" offheight="480"/>
+    <!-- Clip planes as fractions of the extent (~10 m): 1 cm near, so the ball stays visible up to the bumper. -->
+    <map znear="0.001" zfar="2"/>
   </visual>
 
   <asset>
