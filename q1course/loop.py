@@ -1,0 +1,901 @@
+"""The closed loop: camera -> detector -> controller -> wheels -> physics, frame after frame.
+
+This is the article's ROS 2 graph with MuJoCo in Gazebo's place::
+
+    /camera/image_raw --> color_detector --> /target_position --> simple_controller --> /cmd_vel
+      World.render()     detector(bgr)        Target | None        controller(target)     Twist
+                                                                                            |
+      World.step()  <-- World.set_wheel_speeds()  <-- wheel_speeds() (differential drive) <-+
+
+:func:`follow` runs it on a :class:`~q1course.sim.World` and returns an :class:`Episode`: one row
+per camera frame (what the robot saw, what it commanded, where robot and ball really were) and
+a summary (did it reach the ball, how fast, how many frames without a target).
+
+Timing. At each camera tick ``t_k = t_0 + k / camera_hz`` the camera image is rendered, the
+detector and controller run (taking no simulated time), the command is converted to wheel speeds
+and the physics is stepped to the next tick. ``latency_frames = d`` applies the command computed
+from frame ``k`` at time ``t_k + d / camera_hz`` (until then the previous command stays on the
+wheels; before the first command arrives the wheels are at rest), exactly the model of
+:func:`q1course.analysis.sampled_heading_loop` with ``delay_frames = d`` (fractions too).
+
+ROS semantics kept: a controller that returns ``None`` publishes nothing, so the robot keeps its
+last command (the article's behaviour when no target arrives). The course's
+:class:`~q1course.controller.PController` returns a command for ``None`` too (search or stop).
+
+Stopping. The episode runs for the whole ``duration`` by default, because the article's
+controller never stops: at the ball it keeps pushing it (lesson 4 shows this and fixes it in the
+controller with ``stop_area``). ``stop_when_reached=True`` ends the *simulation* at the first
+frame that touches the ball, which saves time when only "did it get there, how fast" matters.
+"""
+
+import argparse
+import math
+import sys
+import time as _time
+from collections import deque
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from q1course import sim, vision
+from q1course.controller import PController, Twist
+
+TOUCH_DISTANCE = 0.13
+"""Robot-centre to ball-centre distance (metres) counted as touching the ball.
+
+The chassis reaches 0.08 m ahead of the wheel axle (the robot's centre) and the ball's radius is
+0.04 m, so a head-on touch is at 0.12 m; 1 cm more tolerates the ball rolling off the bumper.
+"""
+
+_PER_TICK = ("time", "robot_x", "robot_y", "robot_yaw", "ball_x", "ball_y", "distance", "bearing",
+             "target_x", "target_y", "target_area", "linear_x", "angular_z", "wheel_left", "wheel_right")
+
+
+# --- differential-drive kinematics -----------------------------------------------------------
+def _finite(name, value):
+    if isinstance(value, bool) or not hasattr(value, "__float__"):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _positive(name, value, allow_inf=False):
+    if isinstance(value, bool) or not hasattr(value, "__float__"):
+        raise TypeError(f"{name} must be a number > 0, got {value!r}")
+    value = float(value)
+    if not (value > 0) or (math.isinf(value) and not allow_inf):
+        raise ValueError(f"{name} must be a {'' if allow_inf else 'finite '}number > 0, got {value!r}")
+    return value
+
+
+def wheel_speeds(twist, wheel_radius, track_width, max_wheel_speed=math.inf):
+    """Wheel speeds that drive a differential-drive base at ``twist``.
+
+    ``left = (v - w * b / 2) / r`` and ``right = (v + w * b / 2) / r``. If either exceeds
+    ``max_wheel_speed`` both are scaled down by the same factor, which keeps the path's
+    curvature ``w / v`` (the robot still turns onto the same arc, only slower) — clipping each
+    wheel separately would change the direction of travel.
+
+    Parameters
+    ----------
+    twist : Twist
+        ``linear_x`` (m/s, forward) and ``angular_z`` (rad/s, positive turns left).
+    wheel_radius : float
+        Wheel radius ``r`` in metres, > 0.
+    track_width : float
+        Distance ``b`` between the wheel contact points in metres, > 0.
+    max_wheel_speed : float
+        Largest wheel speed in rad/s, > 0 (default: no limit).
+
+    Returns
+    -------
+    (float, float)
+        ``(left, right)`` wheel speeds in rad/s, positive rolls the robot forward.
+    """
+    if not (hasattr(twist, "linear_x") and hasattr(twist, "angular_z")):
+        raise TypeError(f"twist must be a Twist (with linear_x in m/s and angular_z in rad/s), got {twist!r}")
+    v = _finite("twist.linear_x", twist.linear_x)
+    w = _finite("twist.angular_z", twist.angular_z)
+    r = _positive("wheel_radius", wheel_radius)
+    b = _positive("track_width", track_width)
+    limit = _positive("max_wheel_speed", max_wheel_speed, allow_inf=True)
+    left, right = (v - w * b / 2) / r, (v + w * b / 2) / r
+    largest = max(abs(left), abs(right))
+    if largest > limit:
+        left, right = left * limit / largest, right * limit / largest
+    return left, right
+
+
+def body_twist(left, right, wheel_radius, track_width):
+    """The Twist that wheel speeds ``left``, ``right`` (rad/s) produce: the inverse of :func:`wheel_speeds`.
+
+    ``linear_x = r * (left + right) / 2`` (m/s), ``angular_z = r * (right - left) / b`` (rad/s).
+    """
+    left, right = _finite("left", left), _finite("right", right)
+    r = _positive("wheel_radius", wheel_radius)
+    b = _positive("track_width", track_width)
+    return Twist(linear_x=r * (left + right) / 2, angular_z=r * (right - left) / b)
+
+
+# --- the episode record ----------------------------------------------------------------------
+@dataclass(eq=False)
+class Episode:
+    """One run of the loop, one array entry per camera frame (all arrays the same length).
+
+    Attributes
+    ----------
+    time : ndarray
+        Simulated time of each frame in seconds (the world's clock).
+    robot_x, robot_y, robot_yaw : ndarray
+        True robot pose when the frame was taken: metres, metres, radians (CCW from +x).
+    ball_x, ball_y : ndarray
+        True ball centre in metres.
+    distance : ndarray
+        True robot-centre to ball-centre distance in metres.
+    bearing : ndarray
+        True angle of the ball from the camera's optical axis in radians (positive left).
+    target_x, target_y, target_area : ndarray
+        What the detector returned: centroid in pixels and blob area in pixels (``NaN`` when it
+        returned ``None``; area ``NaN`` too when the detector's target has no ``area``).
+    linear_x, angular_z : ndarray
+        The command computed from this frame, m/s and rad/s (the held one when the controller
+        returned ``None``). With ``latency_frames > 0`` it reaches the wheels later.
+    wheel_left, wheel_right : ndarray
+        Wheel speeds in rad/s on the motors just before the next frame (after the latency and
+        the wheel speed limit).
+    scenario : str, seed : int or None
+        The world's scenario and seed.
+    camera_hz : float, latency_frames : float
+        The loop's frame rate (frames/s) and command latency (frames).
+    image_width, image_height : int
+        Camera image size in pixels.
+    touch_distance : float
+        Distance (metres) counted as reaching the ball, :data:`TOUCH_DISTANCE`.
+    fx : float
+        The camera's focal length in pixels (to turn pixel errors into angles).
+    camera_frames, top_frames : ndarray or None
+        With ``record=True``: the robot camera with the detection drawn ``(N, h, w, 3)`` and the
+        top-down view with the paths drawn ``(N, s, s, 3)``, uint8 BGR, at ``frame_times``.
+    frame_times : ndarray or None
+        Simulated times (s) of the recorded frames.
+    stage_seconds : dict
+        Wall-clock seconds spent per stage (``render``, ``detect``, ``control``, ``physics``,
+        ``record``, ``bookkeeping``) — machine-dependent, so not part of the episode's result.
+    """
+
+    time: np.ndarray
+    robot_x: np.ndarray
+    robot_y: np.ndarray
+    robot_yaw: np.ndarray
+    ball_x: np.ndarray
+    ball_y: np.ndarray
+    distance: np.ndarray
+    bearing: np.ndarray
+    target_x: np.ndarray
+    target_y: np.ndarray
+    target_area: np.ndarray
+    linear_x: np.ndarray
+    angular_z: np.ndarray
+    wheel_left: np.ndarray
+    wheel_right: np.ndarray
+    scenario: str = "static"
+    seed: int = None
+    camera_hz: float = 30.0
+    latency_frames: float = 0.0
+    image_width: int = 640
+    image_height: int = 480
+    touch_distance: float = TOUCH_DISTANCE
+    fx: float = math.nan
+    camera_frames: np.ndarray = None
+    top_frames: np.ndarray = None
+    frame_times: np.ndarray = None
+    stage_seconds: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        lengths = set()
+        for name in _PER_TICK:
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.ndim != 1:
+                raise ValueError(f"Episode.{name} must be a 1-D array (one value per frame), got shape {value.shape}")
+            setattr(self, name, value)
+            lengths.add(len(value))
+        if len(lengths) != 1:
+            raise ValueError(f"Episode arrays must all have the same length, got lengths {sorted(lengths)}")
+
+    # --- summary -----------------------------------------------------------------------------
+    @property
+    def frames(self):
+        """Number of camera frames in the episode."""
+        return len(self.time)
+
+    @property
+    def duration(self):
+        """Simulated seconds covered: frames times the frame period."""
+        return self.frames / self.camera_hz
+
+    @property
+    def lost(self):
+        """Boolean per frame: the detector returned nothing."""
+        return np.isnan(self.target_x)
+
+    @property
+    def frames_lost(self):
+        """Number of frames in which the detector found no target."""
+        return int(np.count_nonzero(self.lost))
+
+    @property
+    def reached(self):
+        """Whether the robot touched the ball (``distance <= touch_distance``) in any frame."""
+        return bool(np.any(self.distance <= self.touch_distance))
+
+    @property
+    def reach_index(self):
+        """Index of the first frame touching the ball, or ``None``."""
+        hits = np.flatnonzero(self.distance <= self.touch_distance)
+        return int(hits[0]) if len(hits) else None
+
+    @property
+    def time_to_reach(self):
+        """Seconds from the first frame to the first frame touching the ball (``NaN`` if never)."""
+        index = self.reach_index
+        return math.nan if index is None else float(self.time[index] - self.time[0])
+
+    @property
+    def pixel_error(self):
+        """The article's error ``image_width / 2 - target_x`` in pixels per frame (``NaN`` when lost)."""
+        return self.image_width / 2 - self.target_x
+
+    @property
+    def heading_error(self):
+        """The pixel error as an angle, ``arctan(pixel_error / fx)`` in radians (``NaN`` when lost)."""
+        return np.arctan(self.pixel_error / self.fx)
+
+    def summary(self):
+        """The episode's result as a dict of plain Python values (times in s, distances in m)."""
+        return {
+            "scenario": self.scenario, "seed": self.seed, "frames": self.frames,
+            "reached": self.reached, "time_to_reach": self.time_to_reach, "frames_lost": self.frames_lost,
+            "start_distance": float(self.distance[0]) if self.frames else math.nan,
+            "min_distance": float(self.distance.min()) if self.frames else math.nan,
+            "final_distance": float(self.distance[-1]) if self.frames else math.nan,
+        }
+
+    def summary_text(self):
+        """The summary as a few human-readable lines."""
+        s = self.summary()
+        reach = f"reached the ball after {s['time_to_reach']:.2f} s" if s["reached"] else "did not reach the ball"
+        return (f"scenario {s['scenario']}, seed {s['seed']}: {reach}\n"
+                f"  {s['frames']} frames at {self.camera_hz:g} Hz ({self.duration:.1f} s), "
+                f"target lost in {s['frames_lost']} ({100 * s['frames_lost'] / max(s['frames'], 1):.0f}%)\n"
+                f"  distance: start {s['start_distance']:.2f} m, closest {s['min_distance']:.2f} m, "
+                f"end {s['final_distance']:.2f} m")
+
+    def same_as(self, other):
+        """True when ``other`` holds exactly the same per-frame arrays and settings (stage times aside)."""
+        if not isinstance(other, Episode):
+            return False
+        for f in fields(self):
+            if f.name == "stage_seconds":
+                continue
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                    return False
+            elif a != b and not (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)):
+                return False
+        return True
+
+    def video_frames(self):
+        """Recorded frames as one RGB video: robot camera (left) beside the top-down view (right).
+
+        Returns
+        -------
+        ndarray, (N, h, w_camera + w_top, 3) uint8, RGB
+        """
+        if self.camera_frames is None:
+            raise ValueError("this episode has no recorded frames: run follow(..., record=True)")
+        joined = np.concatenate([self.camera_frames, self.top_frames], axis=2)
+        return np.ascontiguousarray(joined[..., ::-1])
+
+
+# --- the loop --------------------------------------------------------------------------------
+def _default_controller(image_width):
+    """The article's controller for an image ``image_width`` pixels wide.
+
+    Its gain is rad/s per *pixel*: on a narrower image each pixel spans a wider angle, so the
+    same steering in rad/s per radian needs ``kp`` and the dead-band scaled by ``640 / width``.
+    At 640 px this is exactly ``PController()``.
+    """
+    scale = 640 / image_width
+    return PController(kp=0.01 * scale, image_width=image_width, center_tolerance=30 / scale)
+
+
+def _check_target(target):
+    if target is None:
+        return None
+    try:
+        x, y = float(target.x), float(target.y)
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"detector must return a Target (with .x, .y in pixels) or None, got {target!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"detector returned a target at non-finite pixels ({x}, {y}); return None for no target")
+    return target
+
+
+def _check_twist(twist):
+    try:
+        v, w = float(twist.linear_x), float(twist.angular_z)
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"controller must return a Twist (linear_x m/s, angular_z rad/s) or None, "
+                        f"got {twist!r}") from None
+    if not (math.isfinite(v) and math.isfinite(w)):
+        raise ValueError(f"controller returned a non-finite command linear_x={v}, angular_z={w}")
+    return Twist(v, w)
+
+
+class _TopView:
+    """Draws the robot's and the ball's paths on the arena's top camera image."""
+
+    def __init__(self, world, size):
+        camera = world.model.camera("top")
+        self.size = size
+        self.height = float(world.data.cam_xpos[camera.id][2])
+        self.origin = world.data.cam_xpos[camera.id][:2].copy()
+        self.focal = (size / 2) / math.tan(math.radians(float(world.model.cam_fovy[camera.id])) / 2)
+        self.robot, self.ball = [], []
+
+    def pixel(self, x, y, z=0.03):
+        # The top camera looks straight down with image right = +x and image up = +y.
+        scale = self.focal / (self.height - z)
+        center = (self.size - 1) / 2
+        return (int(round(center + scale * (x - self.origin[0]))), int(round(center - scale * (y - self.origin[1]))))
+
+    def draw(self, image, pose, ball):
+        self.robot.append(self.pixel(pose.x, pose.y))
+        self.ball.append(self.pixel(ball[0], ball[1]))
+        canvas = image.copy()
+        thickness = max(1, self.size // 200)
+        for path, colour in ((self.ball, (60, 60, 220)), (self.robot, (200, 120, 30))):
+            if len(path) > 1:
+                cv2.polylines(canvas, [np.array(path, np.int32)], False, colour, thickness, cv2.LINE_AA)
+        nose = self.pixel(pose.x + 0.2 * math.cos(pose.yaw), pose.y + 0.2 * math.sin(pose.yaw))
+        cv2.line(canvas, self.robot[-1], nose, (0, 200, 0), thickness, cv2.LINE_AA)
+        return canvas
+
+
+def _record_camera(image, target, width, t, twist):
+    frame = vision.draw_target(image, target)
+    if frame.shape[1] != width:
+        height = int(round(frame.shape[0] * width / frame.shape[1]))
+        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+    scale = width / 640
+    cv2.putText(frame, f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
+                (5, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, max(0.8 * scale, 0.35), (255, 255, 255),
+                1, cv2.LINE_AA)
+    return frame
+
+
+def follow(world, detector=vision.find_target, controller=None, duration=20.0, camera_hz=30.0,
+           latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0, record_width=320,
+           progress=False):
+    """Run the camera -> detector -> controller -> wheels loop on ``world`` and record it.
+
+    The run starts from the world's current state (``sim.World(seed=...)`` places robot and ball;
+    call ``world.reset()`` to start a scenario again) and advances its clock.
+
+    Parameters
+    ----------
+    world : sim.World
+        The simulated arena.
+    detector : callable
+        ``bgr image (H, W, 3) uint8 -> Target | None``; default the article's
+        :func:`q1course.vision.find_target`. Anything with ``.x`` and ``.y`` (pixels) will do.
+    controller : callable or None
+        ``Target | None -> Twist | None``; ``None`` returned keeps the last command (as in ROS).
+        Default: the article's :class:`~q1course.controller.PController` (kp = 0.01 rad/s per px at
+        640 px, scaled to the world's image width so it steers the same in rad/s per radian).
+        If it has ``reset()``, it is called first, so runs do not depend on earlier ones; if it
+        has ``image_width``, it must match the world's.
+    duration : float
+        Simulated seconds to run, > 0.
+    camera_hz : float
+        Camera frames (and commands) per second, > 0; at most the physics rate.
+    latency_frames : float
+        Frames between taking an image and applying its command, >= 0. Fractions are allowed:
+        1.3 at 30 Hz is one frame of transport plus 10 ms of processing.
+    record : bool
+        Keep video frames (camera with detection, top-down view) at ``record_fps``.
+    stop_when_reached : bool
+        End at the first frame touching the ball (keyword only; default runs the whole duration).
+    record_fps : float
+        Frames per second recorded when ``record`` (at most ``camera_hz``).
+    record_width : int
+        Width in pixels of the recorded camera frames; the top view is as high as they are.
+    progress : bool
+        Show a tqdm progress bar on stderr (for the command line, not for notebooks).
+
+    Returns
+    -------
+    Episode
+    """
+    if not isinstance(world, sim.World):
+        raise TypeError(f"world must be a q1course.sim.World, got {type(world).__name__}")
+    if not callable(detector):
+        raise TypeError(f"detector must be callable bgr -> Target | None, got {detector!r}")
+    if controller is None:
+        controller = _default_controller(world.width)
+    if not callable(controller):
+        raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
+    width = getattr(controller, "image_width", None)
+    if width is not None and width != world.width:
+        raise ValueError(f"controller.image_width is {width} px but the world's images are {world.width} px "
+                         f"wide: build the controller with image_width={world.width} (and scale kp by "
+                         f"{width}/{world.width})")
+    duration = _positive("duration", duration)
+    camera_hz = _positive("camera_hz", camera_hz)
+    if camera_hz > 1 / world.timestep:
+        raise ValueError(f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, got {camera_hz!r}")
+    if isinstance(latency_frames, bool) or not hasattr(latency_frames, "__float__") or not (
+            math.isfinite(float(latency_frames)) and float(latency_frames) >= 0):
+        raise ValueError(f"latency_frames must be a number of frames >= 0, got {latency_frames!r}")
+    latency_frames = float(latency_frames)
+    record_fps = _positive("record_fps", record_fps)
+    if (isinstance(record_width, bool) or not isinstance(record_width, (int, np.integer))
+            or not 16 <= record_width <= 1280):
+        raise ValueError(f"record_width must be an int number of pixels in 16..1280, got {record_width!r}")
+    record_every = max(1, round(camera_hz / record_fps))
+    if hasattr(controller, "reset"):
+        controller.reset()
+
+    n = int(round(duration * camera_hz))
+    rows = {name: np.full(n, np.nan) for name in _PER_TICK}
+    stages = dict.fromkeys(("render", "detect", "control", "physics", "record", "bookkeeping"), 0.0)
+    camera_frames, top_frames, frame_times = [], [], []
+    if record:
+        record_height = int(round(world.height * record_width / world.width))
+        top = _TopView(world, record_height - record_height % 2)
+    limit = world.max_wheel_speed
+    radius, track = world.wheel_radius, world.track_width
+    # Integer physics-step clock: frame k is taken at step round(k * per_frame) and its command
+    # reaches the wheels at step round((k + latency_frames) * per_frame), so frames stay
+    # 1/camera_hz apart on average (16 or 17 steps at 30 Hz) and fractional latencies are exact.
+    per_frame = 1.0 / (camera_hz * world.timestep)
+    pending = deque()  # (step at which it reaches the wheels, Twist)
+    command = Twist(0.0, 0.0)  # the controller's last published command
+    wheels = (0.0, 0.0)  # what the wheels are driven at; at rest until the first command arrives
+    done = 0  # physics steps taken in this episode
+    start = world.time
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n, unit="frame", desc=f"{world.scenario} seed {world.seed}", file=sys.stderr)
+    clock = _time.perf_counter
+    last = n
+    try:
+        for k in range(n):
+            t0 = clock()
+            image = world.render()
+            t1 = clock()
+            target = _check_target(detector(image))
+            t2 = clock()
+            published = controller(target)
+            if published is not None:
+                command = _check_twist(published)
+            pending.append((round((k + latency_frames) * per_frame), command))
+            t3 = clock()
+            pose, ball = world.robot_pose(), world.ball_position()
+            values = (world.time, pose.x, pose.y, pose.yaw, ball[0], ball[1],
+                      math.hypot(ball[0] - pose.x, ball[1] - pose.y), world.ball_bearing(),
+                      math.nan if target is None else float(target.x),
+                      math.nan if target is None else float(target.y),
+                      float(getattr(target, "area", math.nan)) if target is not None else math.nan,
+                      command.linear_x, command.angular_z, math.nan, math.nan)
+            for name, value in zip(_PER_TICK, values):
+                rows[name][k] = value
+            t4 = clock()
+            if record and k % record_every == 0:
+                camera_frames.append(_record_camera(image, target, record_width, world.time - start, command))
+                top_frames.append(top.draw(world.render_top(top.size), pose, ball))
+                frame_times.append(world.time)
+            t5 = clock()
+            next_frame = max(done + 1, round((k + 1) * per_frame))
+            while pending and pending[0][0] < next_frame:
+                when, applied = pending.popleft()
+                if when > done:
+                    world.step((when - done) * world.timestep)
+                    done = when
+                wheels = world.set_wheel_speeds(*wheel_speeds(applied, radius, track, limit))
+            world.step((next_frame - done) * world.timestep)
+            done = next_frame
+            t6 = clock()
+            rows["wheel_left"][k], rows["wheel_right"][k] = wheels
+            stages["render"] += t1 - t0
+            stages["detect"] += t2 - t1
+            stages["control"] += t3 - t2
+            stages["bookkeeping"] += t4 - t3
+            stages["record"] += t5 - t4
+            stages["physics"] += t6 - t5
+            if bar is not None:
+                bar.update(1)
+            if stop_when_reached and values[6] <= TOUCH_DISTANCE:
+                last = k + 1
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    rows = {name: values[:last] for name, values in rows.items()}
+    frames = {}
+    if record:
+        frames = dict(camera_frames=np.stack(camera_frames), top_frames=np.stack(top_frames),
+                      frame_times=np.asarray(frame_times))
+    return Episode(**rows, scenario=world.scenario, seed=world.seed, camera_hz=camera_hz,
+                   latency_frames=latency_frames, image_width=world.width, image_height=world.height,
+                   fx=world.intrinsics.fx, stage_seconds=stages, **frames)
+
+
+# --- experiments: a heading step, and how fast it decays ------------------------------------
+def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, distance=1.5, camera_hz=30.0):
+    """Turn in place towards a ball ``bearing`` radians off the camera axis: lesson 3's step response.
+
+    Puts the robot at the origin facing +x and the ball at ``bearing`` (rad, positive left) and
+    ``distance`` (m), then runs :func:`follow` with the article's controller made to turn only
+    (``v_fast = v_slow = 0``), so the heading loop is measured without the approach changing it.
+
+    Parameters
+    ----------
+    world : sim.World
+        Any scenario but ``"moving"``; it is reset, then robot and ball are placed.
+    bearing : float
+        Initial bearing of the ball in radians; keep it inside the field of view.
+    kp : float or None
+        Steering gain in rad/s per pixel; default the article's 0.01 scaled to the image width.
+    latency_frames : float
+        Command latency in frames, >= 0.
+    duration : float
+        Simulated seconds.
+    distance : float
+        Ball distance in metres.
+    camera_hz : float
+        Frames per second.
+
+    Returns
+    -------
+    Episode
+    """
+    if not isinstance(world, sim.World):
+        raise TypeError(f"world must be a q1course.sim.World, got {type(world).__name__}")
+    if world.scenario == "moving":
+        raise ValueError("world must hold a resting ball (scenario 'static', 'behind' or 'distractor'), "
+                         "got scenario 'moving', whose ball follows its path")
+    bearing, distance = _finite("bearing", bearing), _positive("distance", distance)
+    scale = 640 / world.width
+    controller = PController(kp=0.01 * scale if kp is None else kp, image_width=world.width,
+                             center_tolerance=30 / scale, v_fast=0.0, v_slow=0.0)
+    world.reset()
+    world.place_robot(0.0, 0.0, 0.0)
+    world.place_ball(distance * math.cos(bearing), distance * math.sin(bearing))
+    return follow(world, controller=controller, duration=duration, camera_hz=camera_hz,
+                  latency_frames=latency_frames)
+
+
+def decay_rate(time, signal, floor=1e-3, ceiling=math.inf):
+    """Exponential rate ``sigma`` (1/s) of a signal's envelope: ``|signal| ~ exp(sigma * t)``.
+
+    Negative decays (``-1 / sigma`` is the time constant), positive grows (unstable). For an
+    oscillating signal the envelope is the peak ``|signal|`` of each whole half-cycle between zero
+    crossings; for a monotone one (fewer than three whole half-cycles) it is ``|signal|`` itself.
+    ``log(envelope)`` is fitted by least squares against time.
+
+    Parameters
+    ----------
+    time : array_like
+        Times in seconds.
+    signal : array_like
+        The signal (e.g. :attr:`Episode.heading_error` in rad); ``NaN`` samples are dropped.
+    floor, ceiling : float
+        Only envelope points with ``floor < |value| < ceiling`` are fitted: below the floor lies
+        pixel noise, above the ceiling the command saturates and the loop is no longer linear.
+
+    Returns
+    -------
+    float
+        ``sigma`` in 1/s, ``NaN`` if fewer than three points qualify.
+    """
+    t, x = np.asarray(time, dtype=float), np.asarray(signal, dtype=float)
+    if t.shape != x.shape or t.ndim != 1:
+        raise ValueError(f"time and signal must be 1-D arrays of the same length, got {t.shape} and {x.shape}")
+    keep = np.isfinite(x)
+    t, x = t[keep], x[keep]
+    sign = np.sign(x)
+    crossings = np.flatnonzero(sign[1:] * sign[:-1] < 0) + 1
+    # Whole half-cycles only: the first and last are cut off by the record's ends.
+    segments = np.split(np.arange(len(x)), crossings)[1:-1]
+    if len(segments) >= 3:
+        peaks = [segment[np.argmax(np.abs(x[segment]))] for segment in segments]
+        t, x = t[peaks], x[peaks]
+    magnitude = np.abs(x)
+    use = (magnitude > floor) & (magnitude < ceiling)
+    if np.count_nonzero(use) < 3:
+        return math.nan
+    slope, _ = np.polyfit(t[use], np.log(magnitude[use]), 1)
+    return float(slope)
+
+
+def step_metrics(time, error):
+    """Rise time and overshoot of an error decaying from a step, sampled like ``control.step_info``.
+
+    The step's progress is ``y = 1 - error / error[0]`` (0 at the start, 1 when the error is gone).
+
+    Parameters
+    ----------
+    time, error : array_like
+        Times in seconds and the error (any unit, e.g. :attr:`Episode.heading_error`), with
+        ``error[0]`` the step; ``NaN`` samples are dropped.
+
+    Returns
+    -------
+    dict
+        ``rise_time`` (s, from ``y >= 0.1`` to ``y >= 0.9``, ``NaN`` if not reached) and
+        ``overshoot_pct`` (how far ``y`` passes 1, in % of the step).
+    """
+    t, e = np.asarray(time, dtype=float), np.asarray(error, dtype=float)
+    if t.shape != e.shape or t.ndim != 1 or len(t) < 2:
+        raise ValueError(f"time and error must be 1-D arrays of the same length >= 2, got {t.shape} and {e.shape}")
+    keep = np.isfinite(e)
+    t, e = t[keep], e[keep]
+    if len(e) == 0 or e[0] == 0:
+        raise ValueError("error[0] must be a finite, non-zero step")
+    y = 1 - e / e[0]
+    above10, above90 = np.flatnonzero(y >= 0.1), np.flatnonzero(y >= 0.9)
+    rise = float(t[above90[0]] - t[above10[0]]) if len(above90) else math.nan
+    return {"rise_time": rise, "overshoot_pct": float(max(0.0, y.max() - 1) * 100)}
+
+
+# --- many seeded starts ---------------------------------------------------------------------
+def run_many(scenario, seeds, controller=None, width=320, height=240, duration=20.0, **follow_kwargs):
+    """One episode per seed of ``scenario``; returns the list of :class:`Episode`.
+
+    Parameters
+    ----------
+    scenario : str
+        One of :data:`q1course.sim.SCENARIOS`.
+    seeds : iterable of int
+        One world (and placement) per seed.
+    controller : callable or None
+        As for :func:`follow` (reset before each run if it has ``reset()``); default the article's
+        controller scaled to ``width``.
+    width, height : int
+        Camera image size in pixels (320x240 renders about 3x faster than 640x480).
+    duration : float
+        Simulated seconds per episode.
+    **follow_kwargs
+        Passed to :func:`follow` (``stop_when_reached``, ``latency_frames``, ``detector`` ...).
+    """
+    episodes = []
+    for seed in seeds:
+        with sim.World(seed=seed, scenario=scenario, width=width, height=height) as world:
+            episodes.append(follow(world, controller=controller, duration=duration, **follow_kwargs))
+    return episodes
+
+
+def success_row(episodes, label=""):
+    """How a set of episodes went, as one table row (a dict; times in s, distances in m, shares in %).
+
+    Keys: ``label``, ``runs``, ``reached_pct`` (share that touched the ball), ``median_time`` and
+    ``max_time`` (time to reach, over the runs that reached it), ``lost_pct`` (share of all frames
+    without a target), ``mean_abs_error_px`` (mean ``|pixel error|`` over the frames with a target:
+    how well the ball is kept centred), ``mean_dist_after`` and ``max_dist_after`` (robot-ball distance after first
+    touching it: how closely it then stays with the ball — useful for the moving ball).
+    """
+    episodes = list(episodes)
+    if not episodes:
+        raise ValueError("episodes must hold at least one Episode, got none")
+    times = [e.time_to_reach for e in episodes if e.reached]
+    after = np.concatenate([e.distance[e.reach_index:] for e in episodes if e.reached] or [np.array([])])
+    frames = sum(e.frames for e in episodes)
+    errors = np.abs(np.concatenate([e.pixel_error[~e.lost] for e in episodes]))
+    return {
+        "label": label, "runs": len(episodes),
+        "reached_pct": 100.0 * len(times) / len(episodes),
+        "median_time": float(np.median(times)) if times else math.nan,
+        "max_time": float(np.max(times)) if times else math.nan,
+        "lost_pct": 100.0 * sum(e.frames_lost for e in episodes) / frames if frames else math.nan,
+        "mean_abs_error_px": float(np.mean(errors)) if errors.size else math.nan,
+        "mean_dist_after": float(after.mean()) if after.size else math.nan,
+        "max_dist_after": float(after.max()) if after.size else math.nan,
+    }
+
+
+# --- outputs: video, plot --------------------------------------------------------------------
+def write_video(episode, path, fps=None):
+    """Write the episode's recorded frames as an H.264 MP4 with imageio-ffmpeg's ffmpeg (no system ffmpeg).
+
+    Parameters
+    ----------
+    episode : Episode
+        Recorded with ``follow(..., record=True)``.
+    path : str or Path
+        Output file, e.g. ``"run.mp4"``.
+    fps : float or None
+        Playback rate in frames/s; default real time (the recording rate).
+
+    Returns
+    -------
+    Path
+    """
+    import imageio_ffmpeg
+    import mediapy
+
+    frames = episode.video_frames()
+    if fps is None:
+        fps = 1 / float(np.mean(np.diff(episode.frame_times))) if len(episode.frame_times) > 1 else episode.camera_hz
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    path = Path(path)
+    mediapy.write_video(path, frames, fps=float(fps))
+    return path
+
+
+def show_video(episode, fps=None, width=None):
+    """Show the recorded frames in a notebook (mediapy, H.264 through imageio-ffmpeg's ffmpeg)."""
+    import imageio_ffmpeg
+    import mediapy
+
+    frames = episode.video_frames()
+    if fps is None:
+        fps = 1 / float(np.mean(np.diff(episode.frame_times))) if len(episode.frame_times) > 1 else episode.camera_hz
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    mediapy.show_video(frames, fps=float(fps), width=width)
+
+
+def plot_episode(episode, figsize=(8, 6.5), dpi=80):
+    """Distance, pixel error and commands against time, one panel each.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    t = episode.time - episode.time[0] if episode.frames else episode.time
+    fig, (ax_d, ax_e, ax_c) = plt.subplots(3, 1, figsize=figsize, dpi=dpi, sharex=True)
+    ax_d.plot(t, episode.distance, color="tab:blue")
+    ax_d.axhline(episode.touch_distance, color="grey", ls=":", label="touching")
+    if episode.reached:
+        ax_d.axvline(episode.time_to_reach, color="tab:green", ls="--", label=f"reached {episode.time_to_reach:.1f} s")
+    ax_d.set_ylabel("distance (m)")
+    ax_d.legend(loc="upper right")
+    ax_e.plot(t, episode.pixel_error, ".", ms=2, color="tab:red", label="pixel error")
+    if episode.frames_lost:
+        lost = episode.lost
+        ax_e.plot(t[lost], np.zeros(lost.sum()), "|", color="k", ms=6, label="target lost")
+    ax_e.set_ylabel("error (px)")
+    ax_e.legend(loc="upper right")
+    ax_c.plot(t, episode.angular_z, color="tab:purple", label="angular_z (rad/s)")
+    ax_c.plot(t, episode.linear_x, color="tab:orange", label="linear_x (m/s)")
+    ax_c.set_ylabel("command")
+    ax_c.set_xlabel("time (s)")
+    ax_c.legend(loc="upper right")
+    ax_d.set_title(f"{episode.scenario}, seed {episode.seed}, {episode.image_width}x{episode.image_height}, "
+                   f"latency {episode.latency_frames:g} frames")
+    fig.tight_layout()
+    return fig
+
+
+# --- command line ----------------------------------------------------------------------------
+def _arg_positive(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _arg_count(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
+def _arg_latency(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}")
+    return value
+
+
+def _arg_pixels(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}") from None
+    if not 16 <= value <= 4096:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}")
+    return value
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="q1course follow",
+        description="Run one episode of the closed loop (camera -> detector -> P controller -> wheels) in "
+                    "MuJoCo; write a video and a plot and print the summary.")
+    parser.add_argument("--scenario", choices=sim.SCENARIOS, default="static",
+                        help="where the ball is (default static)")
+    parser.add_argument("--seed", type=_arg_count, default=0, help="seed of the placement (default 0)")
+    parser.add_argument("--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)")
+    parser.add_argument("--out", default="run.mp4",
+                        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)")
+    parser.add_argument("--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)")
+    parser.add_argument("--height", type=_arg_pixels, default=480, help="camera image height in pixels (default 480)")
+    parser.add_argument("--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)")
+    parser.add_argument("--latency-frames", type=_arg_latency, default=0.0,
+                        help="command latency in frames, fractions allowed (default 0)")
+    parser.add_argument("--kp", type=_arg_positive, default=None,
+                        help="steering gain in rad/s per pixel "
+                             "(default the article's 0.01 at 640 px, scaled to --width)")
+    parser.add_argument("--stop-area", type=_arg_positive, default=None,
+                        help="stop driving when the blob is this many pixels (default never, like the article)")
+    parser.add_argument("--on-lost", choices=("search", "stop"), default="search",
+                        help="what to do without a target (default search)")
+    parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
+    parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
+    return parser
+
+
+def main(argv=None):
+    """``q1course follow``: run one episode, write ``--out`` (video) and its ``.png`` plot, print the summary.
+
+    Returns the exit status (0 on success, 2 for bad arguments).
+    """
+    parser = _parser()
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    except SystemExit as exit_:  # argparse has printed its message (or --help)
+        return int(exit_.code or 0)
+    out = Path(args.out)
+    if out.suffix.lower() != ".mp4":
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --out must name an .mp4 file, got {args.out!r}", file=sys.stderr)
+        return 2
+    if not out.parent.is_dir():
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
+        return 2
+    scale = 640 / args.width
+    controller = PController(kp=args.kp if args.kp is not None else 0.01 * scale, image_width=args.width,
+                             center_tolerance=30 / scale, on_lost=args.on_lost, stop_area=args.stop_area)
+    with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
+        episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
+                         latency_frames=args.latency_frames, record=not args.no_video,
+                         record_fps=min(args.fps, args.camera_hz), progress=True)
+    print(episode.summary_text())
+    if not args.no_video:
+        write_video(episode, out)
+        print(f"video: {out}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fig = plot_episode(episode)
+    plot_path = out.with_suffix(".png")
+    fig.savefig(plot_path)
+    print(f"plot: {plot_path}")
+    seconds = sum(episode.stage_seconds.values())
+    print(f"wall time {seconds:.1f} s for {episode.duration:.1f} simulated s "
+          f"({episode.duration / seconds:.1f}x real time)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

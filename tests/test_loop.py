@@ -1,0 +1,283 @@
+"""The closed loop (q1course.loop): kinematics against closed forms, the Episode summary against
+hand-made episodes, and seeded MuJoCo episodes against the world's ground truth.
+
+Episodes run at 320x240 (about 3x cheaper to render than 640x480; the controller is scaled to
+the width, so the loop steers the same) and stop when the ball is reached.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from q1course import analysis, loop, sim, vision
+from q1course.controller import PController, Twist
+
+R, B = 0.033, 0.15  # the Q1's wheel radius and track (m), also checked against the model below
+
+
+# --- kinematics: closed forms ----------------------------------------------------------------
+def test_model_geometry_is_what_the_kinematics_tests_assume():
+    with sim.World(seed=0, width=32, height=24) as world:
+        assert world.wheel_radius == pytest.approx(R)
+        assert world.track_width == pytest.approx(B)
+
+
+def test_straight_ahead_turns_both_wheels_at_v_over_r():
+    left, right = loop.wheel_speeds(Twist(0.2, 0.0), R, B)
+    assert left == pytest.approx(0.2 / R) and right == pytest.approx(0.2 / R)
+
+
+def test_turning_in_place_turns_the_wheels_opposite():
+    left, right = loop.wheel_speeds(Twist(0.0, 1.0), R, B)  # 1 rad/s to the left
+    assert right == pytest.approx(1.0 * B / 2 / R)
+    assert left == pytest.approx(-right)
+
+
+def test_an_arc_of_radius_v_over_omega():
+    v, w = 0.1, 0.5  # radius 0.2 m: the wheels ride on radii 0.2 -+ b/2
+    left, right = loop.wheel_speeds(Twist(v, w), R, B)
+    assert left * R == pytest.approx(w * (v / w - B / 2))
+    assert right * R == pytest.approx(w * (v / w + B / 2))
+
+
+def test_the_speed_limit_scales_both_wheels_and_keeps_the_curvature():
+    twist = Twist(0.3, 1.0)  # right wheel would need (0.3 + 0.075) / 0.033 = 11.4 rad/s
+    left, right = loop.wheel_speeds(twist, R, B, max_wheel_speed=10.0)
+    assert max(abs(left), abs(right)) == pytest.approx(10.0)
+    achieved = loop.body_twist(left, right, R, B)
+    assert achieved.angular_z / achieved.linear_x == pytest.approx(twist.angular_z / twist.linear_x)
+    assert loop.wheel_speeds(Twist(0.1, 0.2), R, B, 10.0) == pytest.approx(loop.wheel_speeds(Twist(0.1, 0.2), R, B))
+
+
+def test_body_twist_inverts_wheel_speeds():
+    for v, w in [(0.2, 0.0), (0.0, -0.7), (0.05, 1.0), (-0.1, 0.3)]:
+        back = loop.body_twist(*loop.wheel_speeds(Twist(v, w), R, B), R, B)
+        assert (back.linear_x, back.angular_z) == pytest.approx((v, w))
+
+
+@pytest.mark.parametrize("args, error", [
+    ((None, R, B), TypeError), ((Twist(0.1, 0.0), 0.0, B), ValueError),
+    ((Twist(0.1, 0.0), R, -1.0), ValueError), ((Twist(math.nan, 0.0), R, B), ValueError),
+    ((Twist(0.1, 0.0), R, B, 0.0), ValueError), ((Twist(0.1, 0.0), "r", B), TypeError),
+])
+def test_kinematics_reject_bad_input(args, error):
+    with pytest.raises(error):
+        loop.wheel_speeds(*args)
+
+
+def _constant(twist):
+    return lambda target: twist
+
+
+def test_the_simulated_robot_moves_as_the_kinematics_say():
+    # Ground truth from MuJoCo: 2 s at 0.1 m/s is 0.2 m straight; 2 s at 0.5 rad/s is 1 rad.
+    with sim.World(seed=0, width=64, height=48) as world:
+        world.place_robot(0.0, 0.0, 0.0)
+        world.place_ball(2.0, 2.0)
+        episode = loop.follow(world, detector=lambda image: None, controller=_constant(Twist(0.1, 0.0)), duration=2.0)
+        pose = world.robot_pose()
+        assert pose.x == pytest.approx(0.2, rel=0.05) and abs(pose.y) < 0.01 and abs(pose.yaw) < 0.02
+        assert episode.wheel_left == pytest.approx(np.full(episode.frames, 0.1 / R))
+        world.place_robot(0.0, 0.0, 0.0)
+        loop.follow(world, detector=lambda image: None, controller=_constant(Twist(0.0, 0.5)), duration=2.0)
+        pose = world.robot_pose()
+        assert pose.yaw == pytest.approx(1.0, rel=0.1) and math.hypot(pose.x, pose.y) < 0.01
+
+
+# --- the Episode summary ---------------------------------------------------------------------
+def _episode(distance, target_x, t0=5.0, hz=10.0):
+    n = len(distance)
+    zeros = np.zeros(n)
+    return loop.Episode(time=t0 + np.arange(n) / hz, robot_x=zeros, robot_y=zeros, robot_yaw=zeros,
+                        ball_x=zeros, ball_y=zeros, distance=distance, bearing=zeros, target_x=target_x,
+                        target_y=zeros, target_area=zeros, linear_x=zeros, angular_z=zeros, wheel_left=zeros,
+                        wheel_right=zeros, camera_hz=hz)
+
+
+def test_summary_of_an_episode_that_reaches_the_ball():
+    episode = _episode([1.0, 0.5, 0.2, 0.125, 0.12, 0.3], [320, np.nan, 300, np.nan, np.nan, 310])
+    s = episode.summary()
+    assert s["reached"] is True and episode.reach_index == 3
+    assert s["time_to_reach"] == pytest.approx(0.3)  # counted from the first frame, not the world's clock
+    assert s["frames_lost"] == 3 and s["frames"] == 6
+    assert (s["start_distance"], s["min_distance"], s["final_distance"]) == (1.0, 0.12, 0.3)
+    assert episode.pixel_error[0] == 0.0 and np.isnan(episode.pixel_error[1])
+    assert "reached the ball after 0.30 s" in episode.summary_text()
+
+
+def test_summary_of_an_episode_that_never_gets_there():
+    episode = _episode([1.0, 0.9, 0.8], [100.0, 200.0, 300.0])
+    assert not episode.reached and math.isnan(episode.time_to_reach) and episode.reach_index is None
+    assert episode.frames_lost == 0
+    assert "did not reach" in episode.summary_text()
+
+
+def test_success_row_counts_over_episodes():
+    reached = _episode([1.0, 0.5, 0.12, 0.2], [1.0, 2.0, np.nan, 3.0])       # reaches after 0.2 s
+    slower = _episode([1.0, 0.6, 0.3, 0.125, 0.13, 0.14], [1.0] * 6)           # after 0.3 s
+    never = _episode([1.0, 0.9], [np.nan, np.nan])
+    row = loop.success_row([reached, slower, never], "test")
+    assert row["runs"] == 3 and row["reached_pct"] == pytest.approx(200 / 3)
+    assert row["median_time"] == pytest.approx(0.25) and row["max_time"] == pytest.approx(0.3)
+    assert row["lost_pct"] == pytest.approx(100 * 3 / 12)
+    assert row["mean_abs_error_px"] == pytest.approx(np.mean([319, 318, 317] + [319] * 6))  # width 640: 320 - x
+    after = [0.12, 0.2, 0.125, 0.13, 0.14]
+    assert row["mean_dist_after"] == pytest.approx(np.mean(after)) and row["max_dist_after"] == 0.2
+    with pytest.raises(ValueError):
+        loop.success_row([])
+
+
+def test_episode_arrays_must_have_one_length():
+    with pytest.raises(ValueError, match="same length"):
+        _episode([1.0, 0.5], [1.0, 2.0, 3.0])
+
+
+# --- seeded episodes in MuJoCo ---------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_the_robot_reaches_a_static_ball(seed):
+    with sim.World(seed=seed, width=320, height=240) as world:
+        start = world.ball_distance()
+        episode = loop.follow(world, duration=20.0, stop_when_reached=True)
+        assert episode.reached and episode.time_to_reach < 20.0
+        # Ground truth at the end of the run, independent of the episode's own record.
+        assert world.ball_distance() <= loop.TOUCH_DISTANCE + 0.01
+        # It cannot be faster than driving straight at the article's top speed, 0.2 m/s.
+        assert episode.time_to_reach > (start - loop.TOUCH_DISTANCE) / 0.2
+        assert episode.frames_lost == 0 and episode.distance[0] == pytest.approx(start)
+
+
+def test_searching_finds_a_ball_behind_the_robot():
+    with sim.World(seed=0, scenario="behind", width=320, height=240) as world:
+        episode = loop.follow(world, duration=20.0, stop_when_reached=True)
+    assert np.isnan(episode.target_x[0])  # it starts with nothing in view
+    assert episode.reached
+
+
+def test_a_ground_truth_detector_plugs_in():
+    # A student's detector is any callable image -> Target | None; this one reads MuJoCo's
+    # segmentation of the ball instead of colours.
+    with sim.World(seed=2, width=320, height=240) as world:
+        def truth(image):
+            ys, xs = np.nonzero(world.ball_mask())
+            return vision.Target(float(xs.mean()), float(ys.mean()), float(len(xs))) if len(xs) else None
+        episode = loop.follow(world, detector=truth, duration=20.0, stop_when_reached=True)
+    assert episode.reached
+
+
+def test_same_seed_same_episode():
+    episodes = []
+    for seed in (3, 3, 4):
+        with sim.World(seed=seed, width=320, height=240) as world:
+            episodes.append(loop.follow(world, duration=2.0))
+    first, again, other = episodes
+    assert first.same_as(again)
+    assert not first.same_as(other)
+    assert first.frames == 60 and np.allclose(np.diff(first.time), 1 / 30, atol=0.0021)
+
+
+def test_latency_delays_the_commands_by_whole_frames():
+    with sim.World(seed=0, width=64, height=48) as world:
+        episode = loop.follow(world, detector=lambda image: None, controller=_constant(Twist(0.1, 0.0)),
+                              duration=0.5, latency_frames=3)
+    assert np.all(episode.wheel_left[:3] == 0) and np.all(episode.wheel_left[3:] == pytest.approx(0.1 / R))
+    assert np.all(episode.linear_x == 0.1)  # computed at once, applied 3 frames later
+
+
+def test_a_fractional_latency_lands_between_frames():
+    # 1.5 frames at 30 Hz: frame 0's command reaches the wheels at 50 ms, inside frame 1's interval.
+    with sim.World(seed=0, width=64, height=48) as world:
+        episode = loop.follow(world, detector=lambda image: None, controller=_constant(Twist(0.1, 0.0)),
+                              duration=0.2, latency_frames=1.5)
+    assert episode.wheel_left[0] == 0 and np.all(episode.wheel_left[1:] == pytest.approx(0.1 / R))
+    assert episode.latency_frames == 1.5
+
+
+def test_a_controller_that_publishes_nothing_keeps_the_last_command():
+    commands = iter([Twist(0.0, 0.4)] + [None] * 20)
+    with sim.World(seed=0, width=64, height=48) as world:
+        episode = loop.follow(world, detector=lambda image: None, controller=lambda target: next(commands),
+                              duration=0.5)
+    assert np.all(episode.angular_z == 0.4)
+    assert np.all(episode.wheel_right == pytest.approx(0.4 * B / 2 / R))
+
+
+def test_follow_rejects_bad_arguments():
+    with sim.World(seed=0, width=320, height=240) as world:
+        with pytest.raises(ValueError, match="image_width"):
+            loop.follow(world, controller=PController(), duration=1.0)  # built for 640 px
+        with pytest.raises(ValueError, match="duration"):
+            loop.follow(world, duration=-1.0)
+        with pytest.raises(ValueError, match="latency_frames"):
+            loop.follow(world, latency_frames=-1)
+        with pytest.raises(TypeError, match="detector"):
+            loop.follow(world, detector=lambda image: (1, 2), duration=0.1)
+        with pytest.raises(TypeError, match="controller"):
+            loop.follow(world, controller=lambda target: 0.5, duration=0.1)
+        with pytest.raises(TypeError, match="world"):
+            loop.follow("world")
+
+
+# --- theory meets simulation -----------------------------------------------------------------
+def test_decay_rate_recovers_closed_forms():
+    t = np.arange(0, 3, 1 / 30)
+    assert loop.decay_rate(t, 0.1 * np.exp(-2.0 * t)) == pytest.approx(-2.0)
+    assert loop.decay_rate(t, 0.01 * np.exp(0.5 * t) * np.cos(6.0 * t + 0.3)) == pytest.approx(0.5, abs=0.05)
+
+
+def test_step_metrics_of_closed_forms():
+    t = np.arange(0, 2, 0.001)
+    first_order = loop.step_metrics(t, np.exp(-t / 0.2))
+    assert first_order["rise_time"] == pytest.approx(0.2 * math.log(9), abs=0.002)  # 10-90 % of 1 - e^(-t/tau)
+    assert first_order["overshoot_pct"] == 0
+    zeta, wn = 0.5, 10.0  # second order: overshoot exp(-pi zeta / sqrt(1 - zeta^2)) = 16.3 %
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    error = np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
+    assert loop.step_metrics(t, error)["overshoot_pct"] == pytest.approx(16.3, abs=0.1)
+
+
+def test_heading_loop_stable_and_unstable_where_lesson_3_says():
+    # Lesson 3's sampled model: at 320 px the article's loop (K = 5.3 /s) is stable up to 8
+    # frames of latency and unstable from 9. Check well inside either side, in MuJoCo.
+    with sim.World(seed=0, width=320, height=240) as world:
+        fx, kp = world.intrinsics.fx, 0.02
+        assert analysis.max_stable_kp_sampled(fx, 30.0, 4) > kp > analysis.max_stable_kp_sampled(fx, 30.0, 12)
+        rates = {}
+        for frames in (0, 4, 12):
+            episode = loop.step_response(world, math.radians(2), latency_frames=frames, duration=5.0)
+            rates[frames] = loop.decay_rate(episode.time, episode.heading_error, floor=math.radians(0.1),
+                                            ceiling=math.atan(1 / (kp * fx)))
+    # No latency: time constant near 1 / K (0.19 s; the 30 Hz sampled model says 0.17 s).
+    assert -1 / rates[0] == pytest.approx(1 / (kp * fx), rel=0.25)
+    assert rates[12] > 0.2  # growing oscillation
+
+
+# --- recording and the command line ----------------------------------------------------------
+def test_recorded_frames_and_video(tmp_path):
+    with sim.World(seed=1, width=320, height=240) as world:
+        episode = loop.follow(world, duration=1.0, record=True, record_fps=10, record_width=160)
+    assert episode.camera_frames.shape == (10, 120, 160, 3) and episode.top_frames.shape == (10, 120, 120, 3)
+    assert episode.video_frames().shape == (10, 120, 280, 3)
+    path = loop.write_video(episode, tmp_path / "run.mp4")
+    assert path.stat().st_size > 1000
+
+
+def test_cli_runs_an_episode_and_writes_video_and_plot(tmp_path, capsys):
+    out = tmp_path / "run.mp4"
+    status = loop.main(["--scenario", "static", "--seed", "3", "--duration", "1", "--width", "160",
+                        "--height", "120", "--out", str(out)])
+    assert status == 0
+    assert out.stat().st_size > 1000 and out.with_suffix(".png").stat().st_size > 1000
+    assert "scenario static, seed 3" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenario", "flying"], "invalid choice"),
+    (["--duration", "-2"], "expected a number > 0"),
+    (["--seed", "x"], "expected a whole number"),
+    (["--out", "run.avi"], ".mp4"),
+    (["--out", "/no/such/folder/run.mp4"], "does not exist"),
+])
+def test_cli_bad_arguments_get_a_clear_message(argv, message, capsys):
+    assert loop.main(argv) == 2
+    assert message in capsys.readouterr().err
