@@ -9,6 +9,8 @@ import ast
 import csv
 import json
 import math
+import os
+import time
 from pathlib import Path
 
 import nbformat
@@ -21,7 +23,7 @@ from q1course.grading.tasks import LESSONS, tasks_of
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "tests" / "fixtures"
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
-LIMITS = ["--call-timeout", "2", "--cell-timeout", "3"]
+LIMITS = ["--call-timeout", "2", "--cell-timeout", "5"]  # tight, for the fixtures; 2x margin under load
 
 
 def _gradebook(path):
@@ -29,20 +31,50 @@ def _gradebook(path):
         return {row["student"]: row for row in csv.DictReader(handle)}
 
 
+def _grade_everything(root):
+    """Two batches into one gradebook: the course's notebooks with the default time limits (their
+    cells may take seconds on a loaded machine), then the fixtures with tight ones (their loops
+    and hangs must not take minutes). The second run resumes the gradebook of the first."""
+    course, fixtures = root / "course", root / "fixtures"
+    course.mkdir()
+    fixtures.mkdir()
+    (course / "solution").symlink_to(ROOT / "solutions")
+    (course / "exercise").symlink_to(ROOT / "exercises")
+    for folder in sorted((FIXTURES / "submissions").iterdir()):
+        (fixtures / folder.name).symlink_to(folder)
+    out = str(root / "gradebook.csv")
+    assert batch.main([str(course), "--out", out, "--jobs", "2"]) == 0
+    assert batch.main([str(fixtures), "--out", out, "--jobs", "2", *LIMITS]) == 0
+
+
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
-    """Grade solutions, exercises and all fixtures in one parallel batch."""
-    root = tmp_path_factory.mktemp("grading")
-    submissions = root / "submissions"
-    submissions.mkdir()
-    (submissions / "solution").symlink_to(ROOT / "solutions")
-    (submissions / "exercise").symlink_to(ROOT / "exercises")
-    for folder in sorted((FIXTURES / "submissions").iterdir()):
-        (submissions / folder.name).symlink_to(folder)
-    out = root / "gradebook.csv"
-    assert batch.main([str(submissions), "--out", str(out), "--jobs", "2", *LIMITS]) == 0
+    """Grade solutions, exercises and all fixtures in one parallel batch.
+
+    Under pytest-xdist every worker would build this module fixture: the first to take the lock
+    grades, the others wait for its result in the session's shared temporary directory.
+    """
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    root, done = shared / "q1grading", shared / "q1grading.done"
+    try:
+        os.close(os.open(shared / "q1grading.lock", os.O_CREAT | os.O_EXCL))
+    except FileExistsError:
+        deadline = time.monotonic() + 900
+        while not done.exists():
+            assert time.monotonic() < deadline, "the worker grading the batch never finished"
+            time.sleep(0.5)
+    else:
+        root.mkdir()
+        try:
+            _grade_everything(root)
+            done.write_text("ok")
+        except BaseException:
+            done.write_text("failed")
+            raise
+    assert done.read_text() == "ok", "grading the batch failed in another worker"
     feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return _gradebook(out), feedback
+    return _gradebook(root / "gradebook.csv"), feedback
 
 
 def _maximum(task_id):
