@@ -9,7 +9,9 @@ Prints, from one run (figures are only compared within the run, never asserted):
    article's P rule and the wheel formula inline, ``mj_step`` — on the same world, and the ratio
    course / plain (target: at most 1.15). Runs alternate between the two so machine load (other
    processes on the 2 cores) hits both alike, and the fastest of the repetitions is reported: load
-   only ever adds time, so the minimum is the best estimate of what the loop itself costs.
+   only ever adds time, so the minimum is the best estimate of what the loop itself costs. The
+   ratio is also given in CPU time (``time.process_time``, all of this process's threads,
+   llvmpipe's rendering threads included), which other processes' load barely changes.
 3. What multisample anti-aliasing costs: both loops again with ``offsamples = 0`` (the arena as
    shipped renders with MuJoCo's default 4 samples per pixel; software rendering pays for each).
 
@@ -116,13 +118,15 @@ def measure(width, height, seconds, repeats, offsamples=None, seed=3):
         order = ("plain", "course") if repeat % 2 == 0 else ("course", "plain")
         for name in order:
             with _world(width, height, offsamples, seed) as world:
+                cpu = time.process_time()
                 stages = (plain_loop if name == "plain" else course_loop)(world, seconds)
-            runs[name].append({key: value / frames for key, value in stages.items()})
+                cpu = time.process_time() - cpu
+            runs[name].append(dict({key: value / frames for key, value in stages.items()}, cpu=cpu / frames))
     fastest = {}
     for name, per_run in runs.items():
-        totals = [sum(run.values()) for run in per_run]
+        totals = [sum(value for key, value in run.items() if key != "cpu") for run in per_run]
         fastest[name] = dict(per_run[totals.index(min(totals))], total=min(totals),
-                             median_total=statistics.median(totals))
+                             cpu=statistics.median(run["cpu"] for run in per_run))
     return fastest
 
 
@@ -135,8 +139,10 @@ def report(label, width, height, result, camera_hz=30.0):
         print(f"  {name:7s} {rtf:11.2f} {1000 * stages['total']:9.2f}  "
               + "  ".join(f"{1000 * stages.get(s, 0.0):8.2f} ms" for s in STAGES))
     ratio = result["course"]["total"] / result["plain"]["total"]
-    median_ratio = result["course"]["median_total"] / result["plain"]["median_total"]
-    print(f"  overhead course / plain = {ratio:.3f} fastest runs, {median_ratio:.3f} medians (target <= 1.15)")
+    cpu_ratio = result["course"]["cpu"] / result["plain"]["cpu"]
+    print(f"  overhead course / plain: wall time {ratio:.3f} (fastest runs), CPU time {cpu_ratio:.3f} "
+          f"(medians; CPU ms per frame {1000 * result['course']['cpu']:.2f} vs {1000 * result['plain']['cpu']:.2f})"
+          f" — target <= 1.15")
     return ratio
 
 
@@ -144,7 +150,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two 2 s repetitions per loop and size")
     args = parser.parse_args()
-    seconds, repeats = (2.0, 2) if args.quick else (3.0, 7)
+    seconds, repeats = (2.0, 2) if args.quick else (2.0, 9)
     print(f"each run: {seconds:g} simulated s at 30 Hz, static scenario seed 3; fastest of {repeats} runs per loop")
     for offsamples, label in ((None, "as shipped (MSAA 4x)"), (0, "offsamples = 0 (no MSAA)")):
         for width, height in ((640, 480), (320, 240)):
