@@ -367,10 +367,10 @@ class _TopView:
         return canvas
 
 
-def _record_camera(image, target, width, t, twist):
+def _record_camera(image, target, size, t, twist):
     frame = vision.draw_target(image, target)
-    if frame.shape[1] != width:
-        height = int(round(frame.shape[0] * width / frame.shape[1]))
+    width, height = size
+    if frame.shape[:2] != (height, width):
         frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
     scale = width / 640
     cv2.putText(frame, f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
@@ -414,7 +414,8 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     record_fps : float
         Frames per second recorded when ``record`` (at most ``camera_hz``).
     record_width : int
-        Width in pixels of the recorded camera frames; the top view is as high as they are.
+        Width in pixels of the recorded camera frames (rounded down to even, as video encoders
+        need); the top view is as high as they are.
     progress : bool
         Show a tqdm progress bar on stderr (for the command line, not for notebooks).
 
@@ -456,8 +457,11 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     stages = dict.fromkeys(("render", "detect", "control", "physics", "record", "bookkeeping"), 0.0)
     camera_frames, top_frames, frame_times = [], [], []
     if record:
-        record_height = int(round(world.height * record_width / world.width))
-        top = _TopView(world, record_height - record_height % 2)
+        # Video encoders (H.264, yuv420p) need even frame sizes.
+        record_size = (record_width - record_width % 2, 0)
+        height = int(round(world.height * record_size[0] / world.width))
+        record_size = (record_size[0], max(16, height - height % 2))
+        top = _TopView(world, record_size[1])
     limit = world.max_wheel_speed
     radius, track = world.wheel_radius, world.track_width
     # Integer physics-step clock: frame k is taken at step round(k * per_frame) and its command
@@ -498,7 +502,7 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
                 rows[name][k] = value
             t4 = clock()
             if record and k % record_every == 0:
-                camera_frames.append(_record_camera(image, target, record_width, world.time - start, command))
+                camera_frames.append(_record_camera(image, target, record_size, world.time - start, command))
                 top_frames.append(top.draw(world.render_top(top.size), pose, ball))
                 frame_times.append(world.time)
             t5 = clock()

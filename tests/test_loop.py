@@ -260,6 +260,9 @@ def test_recorded_frames_and_video(tmp_path):
     assert episode.video_frames().shape == (10, 120, 280, 3)
     path = loop.write_video(episode, tmp_path / "run.mp4")
     assert path.stat().st_size > 1000
+    with sim.World(seed=1, width=321, height=241) as world:  # odd sizes: H.264 needs even frames
+        odd = loop.follow(world, duration=0.2, record=True, record_width=161)
+    assert odd.camera_frames.shape[1:3] == (120, 160) and odd.top_frames.shape[1:3] == (120, 120)
 
 
 def test_cli_runs_an_episode_and_writes_video_and_plot(tmp_path, capsys):
