@@ -891,9 +891,12 @@ def main(argv=None):
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig = plot_episode(episode)
     plot_path = out.with_suffix(".png")
     fig.savefig(plot_path)
+    plt.close(fig)
     print(f"plot: {plot_path}")
     seconds = sum(episode.stage_seconds.values())
     print(f"wall time {seconds:.1f} s for {episode.duration:.1f} simulated s "
