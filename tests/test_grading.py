@@ -264,21 +264,28 @@ FORBIDDEN = ("q1course.vision.hsv_mask",)
     ["from q1course.vision import *", "def red_mask(bgr):\n    return hsv_mask(bgr)"],
     ["from q1course import vision", "def _inner(bgr):\n    return vision.hsv_mask(bgr)",
      "def red_mask(bgr):\n    return _inner(bgr)"],
+    ["from q1course import vision", "class red_mask:\n    def __call__(self, bgr):\n        return vision.hsv_mask(bgr)"],
 ])
 def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sources):
     assert static.uses_of("red_mask", FORBIDDEN, _report(*sources))
 
 
-@pytest.mark.parametrize("sources", [
-    ["import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
-     "print(vision.hsv_mask)"],  # the reference used elsewhere in the notebook, not by red_mask
-    ["from q1course import vision\ndef red_mask(hsv_mask):\n    return hsv_mask"],  # a parameter of that name
-    ["import cv2\nfor b, g, r in [(1, 2, 3)]:\n    cv2.cvtColor", "def bgr_to_hsv(b, g, r):\n    return b, g, r"],
+@pytest.mark.parametrize("name, sources", [
+    ("red_mask", ["import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n"
+                  "    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
+                  "print(vision.hsv_mask)"]),  # the reference used elsewhere in the notebook, not by red_mask
+    ("red_mask", ["from q1course import vision\ndef red_mask(hsv_mask):\n    return hsv_mask"]),  # a parameter
+    ("bgr_to_hsv", ["import cv2\nfor b, g, r in [(1, 2, 3)]:\n    cv2.cvtColor",
+                    "def bgr_to_hsv(b, g, r):\n    return b, g, r"]),
+    # a method's local name that a demo cell also binds at top level, next to the reference
+    ("StopAtBall", ["from q1course.controller import PController, Twist", "demo = PController()\ntarget = demo(None)",
+                    "class StopAtBall:\n    def __call__(self, target):\n        return Twist(0.0, 0.0)"]),
+    # imported in the same statement as a name the function does use
+    ("red_mask", ["from q1course.vision import hsv_mask, Target\ndef red_mask(bgr):\n    return Target(0, 0, 0)"]),
 ])
-def test_honest_code_is_not_flagged(sources):
+def test_honest_code_is_not_flagged(name, sources):
     report = _report(*sources)
-    name = "bgr_to_hsv" if "bgr_to_hsv" in sources[-1] else "red_mask"
-    assert static.uses_of(name, FORBIDDEN + ("cv2.cvtColor",), report) == []
+    assert static.uses_of(name, FORBIDDEN + ("cv2.cvtColor", "q1course.controller.PController"), report) == []
     assert report.monkeypatches == [] and report.dynamic == []
 
 

@@ -153,10 +153,17 @@ def _free_names(statement):
     """Names a top-level statement reads from the notebook's globals.
 
     Inside a function, its parameters and the names it assigns are local (nested functions are
-    folded into the outer one, which can only over-report, never miss a global).
+    folded into the outer one, which can only over-report, never miss a global); a class reads
+    what its header and its methods read.
     """
+    if isinstance(statement, ast.ClassDef):  # methods have their own scopes; the class header is global
+        header = [*statement.bases, *statement.keywords, *statement.decorator_list]
+        names = {n.id for part in header for n in ast.walk(part) if isinstance(n, ast.Name)}
+        for item in statement.body:
+            names |= _free_names(item)
+        return names
     loaded = {n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
-    if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+    if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef)):
         return loaded
     local = set()
     declared_global = set()
@@ -169,8 +176,6 @@ def _free_names(statement):
             local.update((a.asname or a.name).split(".")[0] for a in node.names)
         elif isinstance(node, (ast.Global, ast.Nonlocal)):
             declared_global.update(node.names)
-    if isinstance(statement, ast.ClassDef):
-        return loaded  # class bodies see globals for names they also assign: be conservative
     return loaded - (local - declared_global)
 
 
@@ -218,6 +223,4 @@ def uses_of(name, forbidden, report):
             if isinstance(node, ast.Name) and node.id not in user_defined and node.id in ours:
                 if any(_is_ours(module) for module in report.star_imports):
                     found.add(f"{node.id} (star import)")
-            if isinstance(node, ast.ImportFrom) and node.module:
-                found.update(f"{node.module}.{a.name}" for a in node.names if hit(f"{node.module}.{a.name}"))
     return sorted(found)
