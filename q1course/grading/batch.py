@@ -185,18 +185,25 @@ def _choose_lessons(option, students):
     for item in option.split(","):
         matches = [name for name in LESSONS if name == item.strip() or name.startswith(item.strip() + "_")]
         if not matches:
-            raise SystemExit(f"--lessons: unknown exercise {item!r}; known: {', '.join(LESSONS)}")
+            raise ValueError(f"--lessons: unknown exercise {item!r}; known: {', '.join(LESSONS)}")
         chosen += matches
     return sorted(set(chosen))
 
 
 def main(argv=None):
     """``q1course grade SUBMISSIONS --out gradebook.csv [--jobs N] [--timeout S] ...``; exit code."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     if args.jobs < 1:
-        raise SystemExit(f"--jobs must be at least 1, got {args.jobs}")
-    students, unplaced = discover(args.submissions)
-    lessons = _choose_lessons(args.lessons, students)
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    for name in ("timeout", "cell_timeout", "call_timeout"):
+        if not getattr(args, name) > 0:
+            parser.error(f"--{name.replace('_', '-')} must be a positive number of seconds, got {getattr(args, name)}")
+    try:
+        students, unplaced = discover(args.submissions)
+        lessons = _choose_lessons(args.lessons, students)
+    except ValueError as error:
+        parser.error(str(error))
     out = Path(args.out)
     feedback_dir = Path(args.feedback) if args.feedback else out.with_name(out.stem + "_feedback")
     feedback_dir.mkdir(parents=True, exist_ok=True)

@@ -194,8 +194,12 @@ class Session:
         timeout = timeout or self.call_timeout
         if self.remaining() <= 0:
             return "timeout", "the notebook's time limit ran out"
-        if self.client is None:
-            self.start()
+        if self.client is None:  # an earlier restart failed: try once more
+            try:
+                self.start()
+            except Exception as error:
+                self.close()
+                return "died", f"the kernel could not be restarted ({error})"
         args_json = json.dumps([prelude.encode(arg) for arg in args])
         source = f"__q1grade__['call']({name!r}, {args_json!r}, {bool(instantiate)})"
         status, cell = self._execute(source, timeout)
@@ -221,7 +225,11 @@ class Session:
         self.close()
         self.notes.append("the kernel was restarted after a graded call broke it")
         if self.remaining() > 0:
-            self.start()
+            try:
+                self.start()
+            except Exception as error:  # the next call tries again, and reports it
+                self.close()
+                self.notes.append(f"restarting the kernel failed ({type(error).__name__}: {error})")
 
 
 def _is_selfcheck(cell):

@@ -104,7 +104,8 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
             notes += session.notes
             session.dispose()
     ordered = {task.id: results[task.id] for task in tasks}
-    return {"tasks": ordered, "notes": notes, "seconds": time.monotonic() - started}
+    # A restart runs the notebook again and meets the same problems: report each once.
+    return {"tasks": ordered, "notes": list(dict.fromkeys(notes)), "seconds": time.monotonic() - started}
 
 
 def main(argv=None):
