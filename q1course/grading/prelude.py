@@ -123,7 +123,6 @@ def call(name, args_json, instantiate=False):
         if instantiate:
             namespace["__q1grade_instance__"] = value
             value = None
-        payload = {"status": "ok", "value": encode(value)}
     except BaseException as error:  # SystemExit and KeyboardInterrupt too: they break only this task
         frames = traceback.extract_tb(error.__traceback__)
         where = f" (line {frames[-1].lineno})" if frames else ""
@@ -133,6 +132,11 @@ def call(name, args_json, instantiate=False):
             message = str(error)[:200]
             reason = f"raised {type(error).__name__}{': ' + message if message else ''}{where}"
         payload = {"status": "error", "reason": reason}
+    else:
+        try:
+            payload = {"status": "ok", "value": encode(value)}
+        except (TypeError, ValueError) as error:
+            payload = {"status": "error", "reason": f"returned a value the grader cannot read as data ({error})"}
     payload["seconds"] = time.perf_counter() - started
     _publish(payload)
 
