@@ -371,3 +371,40 @@ def test_kernel_side_decoding_rebuilds_message_types_and_the_grader_side_does_no
     data = json.loads(json.dumps(prelude.encode(Target(1.0, 2.0, 3.0))))
     assert prelude.decode(data, live=True) == Target(1.0, 2.0, 3.0)
     assert isinstance(prelude.decode(data), dict)
+
+
+# -- the grader's expected answers, against independent truths ------------------------------
+def test_expected_answers_agree_with_closed_forms_and_numpy():
+    import cv2
+
+    from q1course.grading.lesson03 import PHASE_MARGIN_DEG
+
+    tasks = {t.id: t for lesson in LESSONS for t in tasks_of(lesson)}
+    for case in tasks["02.moments_centroid"].cases():
+        rows, cols = np.nonzero(case.args[0])
+        assert case.expected is None if len(rows) == 0 else np.allclose(case.expected, (cols.mean(), rows.mean()))
+    for case in tasks["02.pixel_to_bearing"].cases():
+        x, width, height, fovy = case.args
+        fx = height / 2 / math.tan(math.radians(fovy) / 2)
+        assert case.expected == pytest.approx(math.atan2((width - 1) / 2 - x, fx), abs=1e-12)
+    for case in tasks["03.article_command"].cases():
+        error = 320 - case.args[0]
+        assert case.expected.angular_z == pytest.approx(min(max(0.01 * error, -1), 1))
+        assert case.expected.linear_x == (0.2 if abs(error) < 30 else 0.05)
+    for case in tasks["03.heading_margins"].cases():
+        kp, fx, tau = case.args
+        gain = kp * fx  # L = K e^{-tau s} / s: crossover K, PM 90 - K tau (deg), GM pi / (2 K tau)
+        assert case.expected == pytest.approx((90 - math.degrees(gain * tau), gain, math.pi / (2 * gain * tau)),
+                                              rel=2e-3, abs=0.05)
+    for case in tasks["03.max_stable_kp"].cases():
+        fx, tau = case.args
+        assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
+    assert PHASE_MARGIN_DEG == 45.0  # the design rule; pi / 4 below is its closed form
+    for case in tasks["03.choose_kp"].cases():
+        fx, tau = case.args
+        assert case.expected == pytest.approx(math.pi / (4 * tau * fx), rel=2e-3)
+    for case in tasks["04.wheel_speeds"].cases():
+        v, w, r, b = case.args
+        assert case.expected == pytest.approx(((v - w * b / 2) / r, (v + w * b / 2) / r))
+    for case in tasks["01.bgr_to_hsv"].cases():
+        assert case.expected == cv2.cvtColor(np.uint8([[case.args]]), cv2.COLOR_BGR2HSV)[0, 0].tolist()
