@@ -5,7 +5,8 @@
   <compiler angle="degree"/>
   <option timestep="0.002" integrator="implicitfast"/>
   <visual>
-    <quality shadowsize="0"/>
+    <!-- No shadows and no anti-aliasing: in software rendering they cost ~15x and ~2x the frame time. -->
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0.05 0.05 0.05"/>
     <global offwidth="640" offheight="480"/>
     <!-- Clip planes as fractions of the extent (~10 m): 1 cm near, so the ball stays visible up to the bumper. -->
