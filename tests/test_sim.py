@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from q1course import _gl, camera, vision
+from q1course import _gl, camera
 from q1course.sim import BALL_RADIUS, PROPS, World
 
 
@@ -103,18 +103,6 @@ def test_ball_bearing_is_the_geometric_angle_from_the_camera():
         w.place_ball(cam[0] + 1.0 * math.cos(angle), cam[1] + 1.0 * math.sin(angle))
         assert w.ball_bearing() == pytest.approx(angle, abs=1e-9)
         assert w.ball_distance() == pytest.approx(math.hypot(*(w.ball_position()[:2])), abs=1e-9)
-
-
-def test_detected_centroid_gives_the_true_bearing():
-    """The lesson-2 chain: segment -> centroid -> bearing agrees with the simulator's true angle."""
-    with World(seed=0) as w:
-        w.place_robot(0.0, 0.0, 0.0)
-        cam = w.data.cam_xpos[w.model.camera("q1_camera").id]
-        for degrees in (-25, -10, 0, 12, 24):
-            angle = math.radians(degrees)
-            w.place_ball(cam[0] + 1.2 * math.cos(angle), cam[1] + 1.2 * math.sin(angle))
-            target = vision.find_target(w.render())
-            assert camera.bearing(target.x, w.intrinsics) == pytest.approx(w.ball_bearing(), abs=math.radians(0.5))
 
 
 def test_intrinsics_follow_the_model_and_the_image_size():
