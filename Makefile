@@ -34,7 +34,8 @@ doctor: $(INSTALLED) gl-libs
 	$(PY) -m q1course doctor
 
 lab: doctor
-	$(VENV)/bin/jupyter lab $(LAB_ARGS) notebooks/00_welcome.ipynb
+	@# root_dir: the file browser shows the whole course (exercises/ too), not just notebooks/.
+	$(VENV)/bin/jupyter lab $(LAB_ARGS) --ServerApp.root_dir=$(CURDIR) notebooks/00_welcome.ipynb
 
 unit: doctor
 	$(PY) -m pytest -n 2 tests
