@@ -8,7 +8,7 @@ import sys
 
 COMMANDS = {
     "doctor": ("q1course.doctor", "check that this machine can run the course"),
-    "follow": ("q1course.loop", "run one closed-loop episode, write its video and plot"),
+    "follow": ("q1course.replay", "run one closed-loop episode, write its video and plot"),
     "exercises": ("q1course.exercises", "generate exercises/ from solutions/ (or --check they are fresh)"),
     "grade": ("q1course.grading", "grade a folder of student submissions into a gradebook"),
 }

@@ -1,5 +1,7 @@
 """The closed loop (q1course.loop): kinematics against closed forms, the Episode summary against
-hand-made episodes, and seeded MuJoCo episodes against the world's ground truth.
+hand-made episodes, and seeded MuJoCo episodes against the world's ground truth; lesson 4's
+measurements (q1course.experiments) against closed forms and lesson 3; video and the command line
+(q1course.replay).
 
 Episodes run at 320x240 (about 3x cheaper to render than 640x480; the controller is scaled to
 the width, so the loop steers the same) and stop when the ball is reached.
@@ -10,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from q1course import analysis, loop, sim, vision
+from q1course import analysis, experiments, loop, replay, sim, vision
 from q1course.controller import PController, Twist
 
 R, B = 0.033, 0.15  # the Q1's wheel radius and track (m), also checked against the model below
@@ -117,7 +119,7 @@ def test_success_row_counts_over_episodes():
     reached = _episode([1.0, 0.5, 0.12, 0.2], [1.0, 2.0, np.nan, 3.0])       # reaches after 0.2 s
     slower = _episode([1.0, 0.6, 0.3, 0.125, 0.13, 0.14], [1.0] * 6)           # after 0.3 s
     never = _episode([1.0, 0.9], [np.nan, np.nan])
-    row = loop.success_row([reached, slower, never], "test")
+    row = experiments.success_row([reached, slower, never], "test")
     assert row["runs"] == 3 and row["reached_pct"] == pytest.approx(200 / 3)
     assert row["median_time"] == pytest.approx(0.25) and row["max_time"] == pytest.approx(0.3)
     assert row["lost_pct"] == pytest.approx(100 * 3 / 12)
@@ -125,7 +127,7 @@ def test_success_row_counts_over_episodes():
     after = [0.12, 0.2, 0.125, 0.13, 0.14]
     assert row["mean_dist_after"] == pytest.approx(np.mean(after)) and row["max_dist_after"] == 0.2
     with pytest.raises(ValueError):
-        loop.success_row([])
+        experiments.success_row([])
 
 
 def test_episode_arrays_must_have_one_length():
@@ -221,19 +223,19 @@ def test_follow_rejects_bad_arguments():
 # --- theory meets simulation -----------------------------------------------------------------
 def test_decay_rate_recovers_closed_forms():
     t = np.arange(0, 3, 1 / 30)
-    assert loop.decay_rate(t, 0.1 * np.exp(-2.0 * t)) == pytest.approx(-2.0)
-    assert loop.decay_rate(t, 0.01 * np.exp(0.5 * t) * np.cos(6.0 * t + 0.3)) == pytest.approx(0.5, abs=0.05)
+    assert experiments.decay_rate(t, 0.1 * np.exp(-2.0 * t)) == pytest.approx(-2.0)
+    assert experiments.decay_rate(t, 0.01 * np.exp(0.5 * t) * np.cos(6.0 * t + 0.3)) == pytest.approx(0.5, abs=0.05)
 
 
 def test_step_metrics_of_closed_forms():
     t = np.arange(0, 2, 0.001)
-    first_order = loop.step_metrics(t, np.exp(-t / 0.2))
+    first_order = experiments.step_metrics(t, np.exp(-t / 0.2))
     assert first_order["rise_time"] == pytest.approx(0.2 * math.log(9), abs=0.002)  # 10-90 % of 1 - e^(-t/tau)
     assert first_order["overshoot_pct"] == 0
     zeta, wn = 0.5, 10.0  # second order: overshoot exp(-pi zeta / sqrt(1 - zeta^2)) = 16.3 %
     wd = wn * math.sqrt(1 - zeta ** 2)
     error = np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
-    assert loop.step_metrics(t, error)["overshoot_pct"] == pytest.approx(16.3, abs=0.1)
+    assert experiments.step_metrics(t, error)["overshoot_pct"] == pytest.approx(16.3, abs=0.1)
 
 
 def test_heading_loop_stable_and_unstable_where_lesson_3_says():
@@ -244,8 +246,8 @@ def test_heading_loop_stable_and_unstable_where_lesson_3_says():
         assert analysis.max_stable_kp_sampled(fx, 30.0, 4) > kp > analysis.max_stable_kp_sampled(fx, 30.0, 12)
         rates = {}
         for frames in (0, 4, 12):
-            episode = loop.step_response(world, math.radians(2), latency_frames=frames, duration=5.0)
-            rates[frames] = loop.decay_rate(episode.time, episode.heading_error, floor=math.radians(0.1),
+            episode = experiments.step_response(world, math.radians(2), latency_frames=frames, duration=5.0)
+            rates[frames] = experiments.decay_rate(episode.time, episode.heading_error, floor=math.radians(0.1),
                                             ceiling=math.atan(1 / (kp * fx)))
     # No latency: time constant near 1 / K (0.19 s; the 30 Hz sampled model says 0.17 s).
     assert -1 / rates[0] == pytest.approx(1 / (kp * fx), rel=0.25)
@@ -258,7 +260,7 @@ def test_recorded_frames_and_video(tmp_path):
         episode = loop.follow(world, duration=1.0, record=True, record_fps=10, record_width=160)
     assert episode.camera_frames.shape == (10, 120, 160, 3) and episode.top_frames.shape == (10, 120, 120, 3)
     assert episode.video_frames().shape == (10, 120, 280, 3)
-    path = loop.write_video(episode, tmp_path / "run.mp4")
+    path = replay.write_video(episode, tmp_path / "run.mp4")
     assert path.stat().st_size > 1000
     with sim.World(seed=1, width=321, height=241) as world:  # odd sizes: H.264 needs even frames
         odd = loop.follow(world, duration=0.2, record=True, record_width=161)
@@ -267,7 +269,7 @@ def test_recorded_frames_and_video(tmp_path):
 
 def test_cli_runs_an_episode_and_writes_video_and_plot(tmp_path, capsys):
     out = tmp_path / "run.mp4"
-    status = loop.main(["--scenario", "static", "--seed", "3", "--duration", "1", "--width", "160",
+    status = replay.main(["--scenario", "static", "--seed", "3", "--duration", "1", "--width", "160",
                         "--height", "120", "--out", str(out)])
     assert status == 0
     assert out.stat().st_size > 1000 and out.with_suffix(".png").stat().st_size > 1000
@@ -282,5 +284,5 @@ def test_cli_runs_an_episode_and_writes_video_and_plot(tmp_path, capsys):
     (["--out", "/no/such/folder/run.mp4"], "does not exist"),
 ])
 def test_cli_bad_arguments_get_a_clear_message(argv, message, capsys):
-    assert loop.main(argv) == 2
+    assert replay.main(argv) == 2
     assert message in capsys.readouterr().err

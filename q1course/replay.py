@@ -1,0 +1,223 @@
+"""Watching an episode: its video and plot, and the ``q1course follow`` command that writes both.
+
+:func:`write_video` and :func:`show_video` encode the frames :func:`q1course.loop.follow`
+recorded (``record=True``) as H.264 with imageio-ffmpeg's ffmpeg (pip only, no system ffmpeg);
+:func:`plot_episode` draws distance, pixel error and commands against time. :func:`main` is
+``q1course follow``: one episode from the command line, with a progress bar.
+
+Built on :mod:`q1course.loop`; the loop knows nothing of this module.
+"""
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from q1course import sim
+from q1course.controller import PController
+from q1course.loop import follow
+
+
+# --- video, plot ------------------------------------------------------------------------------
+def _mediapy():
+    """mediapy with imageio-ffmpeg's ffmpeg binary (pip only: no system ffmpeg needed)."""
+    import imageio_ffmpeg
+    import mediapy
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    return mediapy
+
+
+def _playback_fps(episode, fps):
+    """``fps`` (frames/s) as a float; by default the rate the frames were recorded at (real time)."""
+    if fps is None:
+        times = episode.frame_times
+        fps = 1 / float(np.mean(np.diff(times))) if times is not None and len(times) > 1 else episode.camera_hz
+    return float(fps)
+
+
+def write_video(episode, path, fps=None):
+    """Write the episode's recorded frames as an H.264 MP4 with imageio-ffmpeg's ffmpeg (no system ffmpeg).
+
+    Parameters
+    ----------
+    episode : Episode
+        Recorded with ``follow(..., record=True)``.
+    path : str or Path
+        Output file, e.g. ``"run.mp4"``.
+    fps : float or None
+        Playback rate in frames/s; default real time (the recording rate).
+
+    Returns
+    -------
+    Path
+    """
+    frames = episode.video_frames()
+    path = Path(path)
+    _mediapy().write_video(path, frames, fps=_playback_fps(episode, fps))
+    return path
+
+
+def show_video(episode, fps=None, width=None):
+    """Show the recorded frames in a notebook (mediapy, H.264 through imageio-ffmpeg's ffmpeg).
+
+    ``fps`` is the playback rate in frames/s (default real time), ``width`` the displayed width
+    in pixels (default the frames' own).
+    """
+    frames = episode.video_frames()
+    _mediapy().show_video(frames, fps=_playback_fps(episode, fps), width=width)
+
+
+def plot_episode(episode, figsize=(8, 6.5), dpi=80):
+    """Distance, pixel error and commands against time, one panel each.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    t = episode.time - episode.time[0] if episode.frames else episode.time
+    fig, (ax_d, ax_e, ax_c) = plt.subplots(3, 1, figsize=figsize, dpi=dpi, sharex=True)
+    ax_d.plot(t, episode.distance, color="tab:blue")
+    ax_d.axhline(episode.touch_distance, color="grey", ls=":", label="touching")
+    if episode.reached:
+        ax_d.axvline(episode.time_to_reach, color="tab:green", ls="--", label=f"reached {episode.time_to_reach:.1f} s")
+    ax_d.set_ylabel("distance (m)")
+    ax_d.legend(loc="upper right")
+    ax_e.plot(t, episode.pixel_error, ".", ms=2, color="tab:red", label="pixel error")
+    if episode.frames_lost:
+        lost = episode.lost
+        ax_e.plot(t[lost], np.zeros(lost.sum()), "|", color="k", ms=6, label="target lost")
+    ax_e.set_ylabel("error (px)")
+    ax_e.legend(loc="upper right")
+    ax_c.plot(t, episode.angular_z, color="tab:purple", label="angular_z (rad/s)")
+    ax_c.plot(t, episode.linear_x, color="tab:orange", label="linear_x (m/s)")
+    ax_c.set_ylabel("command")
+    ax_c.set_xlabel("time (s)")
+    ax_c.legend(loc="upper right")
+    ax_d.set_title(f"{episode.scenario}, seed {episode.seed}, {episode.image_width}x{episode.image_height}, "
+                   f"latency {episode.latency_frames:g} frames")
+    fig.tight_layout()
+    return fig
+
+
+# --- command line ----------------------------------------------------------------------------
+def _arg_positive(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _arg_count(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
+def _arg_latency(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}")
+    return value
+
+
+def _arg_pixels(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}") from None
+    if not 16 <= value <= 4096:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}")
+    return value
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="q1course follow",
+        description="Run one episode of the closed loop (camera -> detector -> P controller -> wheels) in "
+                    "MuJoCo; write a video and a plot and print the summary.")
+    parser.add_argument("--scenario", choices=sim.SCENARIOS, default="static",
+                        help="where the ball is (default static)")
+    parser.add_argument("--seed", type=_arg_count, default=0, help="seed of the placement (default 0)")
+    parser.add_argument("--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)")
+    parser.add_argument("--out", default="run.mp4",
+                        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)")
+    parser.add_argument("--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)")
+    parser.add_argument("--height", type=_arg_pixels, default=480, help="camera image height in pixels (default 480)")
+    parser.add_argument("--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)")
+    parser.add_argument("--latency-frames", type=_arg_latency, default=0.0,
+                        help="command latency in frames, fractions allowed (default 0)")
+    parser.add_argument("--kp", type=_arg_positive, default=None,
+                        help="steering gain in rad/s per pixel "
+                             "(default the article's 0.01 at 640 px, scaled to --width)")
+    parser.add_argument("--stop-area", type=_arg_positive, default=None,
+                        help="stop driving when the blob is this many pixels (default never, like the article)")
+    parser.add_argument("--on-lost", choices=("search", "stop"), default="search",
+                        help="what to do without a target (default search)")
+    parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
+    parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
+    return parser
+
+
+def main(argv=None):
+    """``q1course follow``: run one episode, write ``--out`` (video) and its ``.png`` plot, print the summary.
+
+    Returns the exit status (0 on success, 2 for bad arguments).
+    """
+    parser = _parser()
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    except SystemExit as exit_:  # argparse has printed its message (or --help)
+        return int(exit_.code or 0)
+    out = Path(args.out)
+    if out.suffix.lower() != ".mp4":
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --out must name an .mp4 file, got {args.out!r}", file=sys.stderr)
+        return 2
+    if not out.parent.is_dir():
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
+        return 2
+    scale = 640 / args.width
+    controller = PController(kp=args.kp if args.kp is not None else 0.01 * scale, image_width=args.width,
+                             center_tolerance=30 / scale, on_lost=args.on_lost, stop_area=args.stop_area)
+    with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
+        episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
+                         latency_frames=args.latency_frames, record=not args.no_video,
+                         record_fps=min(args.fps, args.camera_hz), progress=True)
+    print(episode.summary_text())
+    if not args.no_video:
+        write_video(episode, out)
+        print(f"video: {out}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plot_episode(episode)
+    plot_path = out.with_suffix(".png")
+    fig.savefig(plot_path)
+    plt.close(fig)
+    print(f"plot: {plot_path}")
+    seconds = sum(episode.stage_seconds.values())
+    print(f"wall time {seconds:.1f} s for {episode.duration:.1f} simulated s "
+          f"({episode.duration / seconds:.1f}x real time)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
