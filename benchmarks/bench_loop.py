@@ -12,8 +12,9 @@ Prints, from one run (figures are only compared within the run, never asserted):
    only ever adds time, so the minimum is the best estimate of what the loop itself costs. The
    ratio is also given in CPU time (``time.process_time``, all of this process's threads,
    llvmpipe's rendering threads included), which other processes' load barely changes.
-3. What multisample anti-aliasing costs: both loops again with ``offsamples = 0`` (the arena as
-   shipped renders with MuJoCo's default 4 samples per pixel; software rendering pays for each).
+3. What multisample anti-aliasing would cost: both loops again with ``offsamples = 4`` (MuJoCo's
+   default; the arena ships with ``offsamples = 0`` because software rendering pays for each
+   sample, and the detector does not need smooth edges).
 
 Run: ``.venv/bin/python benchmarks/bench_loop.py`` (``--quick`` for one short repetition).
 """
@@ -152,7 +153,7 @@ def main():
     args = parser.parse_args()
     seconds, repeats = (2.0, 2) if args.quick else (2.0, 9)
     print(f"each run: {seconds:g} simulated s at 30 Hz, static scenario seed 3; fastest of {repeats} runs per loop")
-    for offsamples, label in ((None, "as shipped (MSAA 4x)"), (0, "offsamples = 0 (no MSAA)")):
+    for offsamples, label in ((None, "as shipped (offsamples = 0, no MSAA)"), (4, "offsamples = 4 (MSAA 4x)")):
         for width, height in ((640, 480), (320, 240)):
             report(label, width, height, measure(width, height, seconds, repeats, offsamples))
 
