@@ -152,13 +152,15 @@ class Margins:
     Attributes
     ----------
     gain_margin : float
-        Factor by which the gain can grow before instability (``inf`` if never).
+        Stable loop: factor by which the gain can grow before instability (``inf`` if never),
+        > 1. Unstable loop: factor (< 1) the gain must be multiplied by to become stable, ``nan``
+        if lowering it does not help. So ``gain_margin > 1`` exactly when the closed loop is stable.
     phase_margin_deg : float
         Phase margin in degrees.
     crossover_rad_s : float
         Gain crossover frequency in rad/s (where ``|L| = 1``); about the closed-loop bandwidth.
     phase_crossover_rad_s : float
-        Frequency in rad/s where the phase is -180 degrees (``nan`` if never).
+        Frequency in rad/s of the -180 degree crossing that sets ``gain_margin`` (``nan`` if none).
     delay_margin_s : float
         Extra latency in seconds the loop tolerates before instability: phase margin / crossover.
     """
@@ -170,26 +172,96 @@ class Margins:
     delay_margin_s: float
 
 
-def margins_of(loop):
-    """:class:`Margins` of any SISO open loop (continuous or discrete), via ``control.stability_margins``.
+def _closed_loop_stable(num, den, gain, dt):
+    """Whether ``1 + gain * num / den = 0`` has all roots strictly inside the stability region."""
+    roots = np.roots(np.polyadd(den, gain * np.asarray(num)))
+    if dt:
+        return bool(np.all(np.abs(roots) < 1.0))
+    return bool(np.all(roots.real < 0.0))
 
-    For a discrete loop the Nyquist frequency ``pi / dt`` is also checked: ``L(-1)`` is real, and
-    when it is negative the phase is -180 degrees there (python-control 0.10 misses this case,
-    which is exactly the one that limits ``K * Ts / (z - 1)``).
+
+def _critical_gains(loop, num, den):
+    """Gain factors ``k > 0`` at which a closed-loop pole of ``k * loop`` sits on the stability boundary.
+
+    They are the points where the frequency response crosses the negative real axis,
+    ``k = -1 / L``. ``control.stability_margins(..., returnall=True, method="poly")`` finds the
+    crossings inside the band; the Nyquist frequency of a discrete loop (``z = -1``, where the
+    ZOH integrator crosses) is added here because python-control 0.10 leaves it out. A crossing
+    at an open-loop pole on the boundary (the integrator at DC) is the gain ``k = 0``, not a
+    margin, and is dropped. Returns ``(gains, frequencies)`` sorted by gain.
     """
-    if not isinstance(loop, ct.LTI):
-        raise TypeError(f"loop must be a control.TransferFunction or other LTI system, got {type(loop).__name__}")
+    _, _, _, w180, _, _ = ct.stability_margins(loop, returnall=True, method="poly")
+    w180 = np.atleast_1d(np.asarray(w180, dtype=float))
+    dt = loop.dt if ct.isdtime(loop, strict=True) else 0
+    if dt:
+        w180 = w180[w180 < math.pi / dt * (1 - 1e-9)]   # z = -1 is handled below, once
+        points = np.exp(1j * w180 * dt)
+    else:
+        points = 1j * w180
+    scale = np.sum(np.abs(den))  # |den| on the boundary, relative to its coefficients
+    pairs = [(w, p) for w, p in zip(w180, points) if abs(np.polyval(den, p)) > 1e-9 * scale]
+    if dt:
+        pairs.append((math.pi / dt, -1.0 + 0j))
+    found = []
+    for w, p in pairs:
+        value = complex(np.polyval(num, p) / np.polyval(den, p))
+        if value.real < 0 and abs(value.imag) <= 1e-6 * abs(value):
+            found.append((-1.0 / value.real, float(w)))
+    found.sort()
+    return [k for k, _ in found], [w for _, w in found]
+
+
+def margins_of(loop):
+    """:class:`Margins` of any SISO open loop (continuous or discrete transfer function or state space).
+
+    Phase margin and gain crossover come from ``control.stability_margins``. The gain margin is
+    not its pick: with many phase crossovers (a long delay crosses the negative real axis once
+    per ``2 pi / delay``) python-control returns the crossing whose gain is closest to 1 in
+    either direction, which for an unstable delayed loop can be a crossing above 1. Here every
+    crossing is a gain at which stability can change, and the closed-loop poles decide which
+    side of them the loop is on:
+
+    - stable loop: the gain margin is the smallest crossing gain above 1 (``inf`` if none);
+    - unstable loop: it is the largest gain below 1 at which the loop becomes stable when the
+      gain is reduced (``< 1``: multiply the gain by it, or less), ``nan`` if no reduction helps;
+    - a crossing within 1e-6 of 1 (a pole on the boundary, up to rounding): that crossing, ~1.
+
+    So ``gain_margin > 1`` exactly when the closed loop ``loop / (1 + loop)`` is stable.
+    """
+    if not isinstance(loop, ct.LTI) or isinstance(loop, ct.FrequencyResponseData):
+        raise TypeError(f"loop must be a control.TransferFunction or StateSpace system, got {type(loop).__name__}")
+    if not loop.issiso():
+        raise ValueError(f"loop must be SISO, got {loop.ninputs} inputs and {loop.noutputs} outputs")
+    tf = loop if isinstance(loop, ct.TransferFunction) else ct.tf(loop)
+    num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
+    den = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
+    dt = tf.dt if ct.isdtime(tf, strict=True) else 0
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         # Evaluating an integrator at z = 1 (omega = 0) divides by zero inside python-control.
         warnings.simplefilter("ignore")
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
-        gm, pm, wpc, wgc = float(gm), float(pm), float(wpc), float(wgc)
-        if ct.isdtime(loop, strict=True):
-            at_nyquist = complex(loop(-1.0))
-            if at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
-                nyquist_gm = -1.0 / at_nyquist.real
-                if not gm < nyquist_gm:
-                    gm, wpc = nyquist_gm, math.pi / loop.dt
+        _, pm, _, _, wgc, _ = ct.stability_margins(tf)
+        gains, freqs = _critical_gains(tf, num, den)
+    pm, wgc = float(pm), float(wgc)
+    gm, wpc = math.inf, math.nan
+    boundary = [(k, w) for k, w in zip(gains, freqs) if abs(k - 1.0) <= 1e-6]
+    if boundary:
+        # A closed-loop pole within 1e-6 of the boundary: its side is rounding, the margin is 1
+        # (and stays continuous in the loop's parameters, e.g. for a root finder on gm - 1).
+        gm, wpc = boundary[0]
+    elif _closed_loop_stable(num, den, 1.0, dt):
+        above = [(k, w) for k, w in zip(gains, freqs) if k > 1.0]
+        if above:
+            gm, wpc = above[0]
+    else:
+        gm = math.nan
+        below = [(k, w) for k, w in zip(gains, freqs) if k < 1.0]
+        for i in range(len(below) - 1, -1, -1):
+            k, w = below[i]
+            floor = below[i - 1][0] if i else 0.0
+            # Stability is constant between neighbouring critical gains: test just below k.
+            if _closed_loop_stable(num, den, math.sqrt(k * max(floor, 0.5 * k)), dt):
+                gm, wpc = k, w
+                break
     delay_margin = math.radians(pm) / wgc if wgc > 0 and math.isfinite(wgc) else math.inf
     return Margins(gain_margin=gm, phase_margin_deg=pm, crossover_rad_s=wgc,
                    phase_crossover_rad_s=wpc, delay_margin_s=delay_margin)
@@ -216,7 +288,8 @@ def max_stable_kp_sampled(fx, camera_hz=30.0, delay_frames=0):
     """Largest stable gain in rad/s per pixel of :func:`sampled_heading_loop`.
 
     Without extra delay the loop is stable for ``kp * fx / camera_hz < 2``; each frame of delay
-    lowers the limit (one frame: ``< 1``).
+    lowers the limit: with ``N`` whole frames ``z**(N+1) - z**N + K * Ts`` has its roots inside the
+    unit circle for ``K * Ts < 2 * sin(pi / (2 * (2 * N + 1)))`` (one frame: ``< 1``).
     """
     fx = _real("fx", fx, minimum=0, strict=True)
     return margins_of(sampled_heading_loop(1.0 / fx, fx, camera_hz, delay_frames)).gain_margin / fx
@@ -266,7 +339,9 @@ def recommended_kp(fx, delay, min_phase_margin_deg=60.0, camera_hz=None, pade_or
 
         def loop(gain):
             return sampled_heading_loop(gain / fx, fx, hz, delay * hz)
-        upper = 2.0 * hz  # K * Ts = 2 is unstable with any delay
+        # Phase margin is 0 at the stability limit. (Not K * Ts = 2: a fraction of a frame of
+        # delay below one half is stable beyond it, e.g. 0.3 frames up to K * Ts = 1 / 0.3.)
+        upper = margins_of(loop(1.0)).gain_margin
     lower = upper * 1e-3
     if margins_of(loop(lower)).phase_margin_deg < pm_min:
         raise ValueError(f"no gain reaches {pm_min} degrees of phase margin with delay={delay} s")

@@ -228,3 +228,129 @@ def test_margins_of_needs_a_system():
         analysis.margins_of([1, 2])
     with pytest.raises(TypeError, match="controller"):
         analysis.simulate_heading(None, 0.1)
+
+
+# --- Gain margin against closed-loop poles (many phase crossings: long delays) -------------------
+
+def _largest_pole(loop):
+    return float(np.max(np.abs(ct.poles(ct.feedback(loop, 1)))))
+
+
+def _bisect_sampled_limit(fx, hz, frames):
+    """Largest kp with all closed-loop poles inside the unit circle, by bisection on the poles.
+
+    The delayed ZOH integrator is stable on (0, K_max) and unstable above. (With a fraction of a
+    frame of delay K_max * Ts can exceed 2: 0.3 frames gives z^2 + (0.7 K Ts - 1) z + 0.3 K Ts,
+    stable up to K Ts = 1 / 0.3.) So the upper end is found by doubling.
+    """
+    low, high = 1e-6 / fx, 2.0 * hz / fx
+    assert _largest_pole(analysis.sampled_heading_loop(low, fx, hz, frames)) < 1
+    while _largest_pole(analysis.sampled_heading_loop(high, fx, hz, frames)) < 1:
+        low, high = high, 2 * high
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        if _largest_pole(analysis.sampled_heading_loop(middle, fx, hz, frames)) < 1:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+DELAY_FRAMES = [0, 1, 2, 3, 5, 8, 10, 12, 14, 15, 16, 18, 19, 20, 22, 24, 26, 28, 30]
+
+
+@pytest.mark.parametrize("frames", DELAY_FRAMES + [0.3, 2.7, 9.5, 19.5, 29.9])
+@pytest.mark.parametrize("kp", [0.001, 0.003, 0.01, 0.03])
+def test_sampled_gain_margin_above_one_exactly_when_poles_inside_unit_circle(kp, frames):
+    loop = analysis.sampled_heading_loop(kp, FX, 30.0, frames)
+    largest = _largest_pole(loop)
+    assert abs(largest - 1) > 1e-6                  # no case sits on the boundary
+    m = analysis.margins_of(loop)
+    assert (m.gain_margin > 1) == (largest < 1)
+    # And the margin is where the poles reach the unit circle: just inside below it, outside above.
+    assert _largest_pole(analysis.sampled_heading_loop(0.99 * m.gain_margin * kp, FX, 30.0, frames)) < 1
+    assert _largest_pole(analysis.sampled_heading_loop(1.01 * m.gain_margin * kp, FX, 30.0, frames)) > 1
+
+
+@pytest.mark.parametrize("frames", [20, 24])
+def test_article_gain_with_long_delay_is_reported_unstable(frames):
+    # The reported bug: kp = 0.01 at 20 / 24 frames has a pole at |z| ~ 1.03, yet GM came out 2.16 / 1.81.
+    loop = analysis.sampled_heading_loop(0.01, FX, 30.0, frames)
+    assert _largest_pole(loop) > 1.02
+    limit = 2 * math.sin(math.pi / (2 * (2 * frames + 1)))   # closed form for K * Ts
+    m = analysis.margins_of(loop)
+    assert m.gain_margin == pytest.approx(limit / (0.01 * FX / 30.0), rel=REL)
+    assert m.gain_margin < 1
+    # -180 degrees at the first crossing: w T (N + 1/2) = pi / 2.
+    assert m.phase_crossover_rad_s == pytest.approx(30.0 * math.pi / (2 * frames + 1), rel=REL)
+
+
+@pytest.mark.parametrize("frames", DELAY_FRAMES)
+def test_max_stable_kp_sampled_closed_form_and_bisection(frames):
+    hz = 30.0
+    kp_max = analysis.max_stable_kp_sampled(FX, hz, frames)
+    # z^(N+1) - z^N + K Ts = 0 meets |z| = 1 first at K Ts = 2 sin(pi / (2 (2N + 1))).
+    assert kp_max * FX / hz == pytest.approx(2 * math.sin(math.pi / (2 * (2 * frames + 1))), rel=REL)
+    assert kp_max == pytest.approx(_bisect_sampled_limit(FX, hz, frames), rel=REL)
+
+
+@pytest.mark.parametrize("frames", [0.3, 1.3, 2.7, 9.5, 19.5, 29.9])
+def test_max_stable_kp_sampled_fractional_delay_matches_bisection(frames):
+    assert analysis.max_stable_kp_sampled(FX, 30.0, frames) == pytest.approx(
+        _bisect_sampled_limit(FX, 30.0, frames), rel=REL)
+
+
+@pytest.mark.parametrize("delay", [0.01, 0.05, 0.1, 0.3, 1.0])
+@pytest.mark.parametrize("kp", [0.002, 0.01, 0.03, 0.1])
+def test_continuous_gain_margin_above_one_exactly_when_poles_in_left_half_plane(kp, delay):
+    for order in (3, 6):
+        loop = analysis.heading_loop(kp, FX, delay, order)
+        rightmost = max(ct.poles(ct.feedback(loop, 1)).real)
+        assert abs(rightmost) > 1e-6
+        assert (analysis.margins_of(loop).gain_margin > 1) == (rightmost < 0)
+
+
+def test_gain_margin_of_a_loop_that_lower_gain_cannot_stabilise():
+    # L = k / (s - 1): closed-loop pole at 1 - k, stable exactly for k > 1 (no upper limit).
+    assert math.isinf(analysis.margins_of(ct.tf([2.0], [1.0, -1.0])).gain_margin)
+    assert math.isnan(analysis.margins_of(ct.tf([0.5], [1.0, -1.0])).gain_margin)
+    # State space is accepted too (same loop as the article's sampled integrator at 20 frames).
+    loop = analysis.sampled_heading_loop(0.01, FX, 30.0, 20)
+    assert analysis.margins_of(ct.ss(loop)).gain_margin == pytest.approx(
+        analysis.margins_of(loop).gain_margin, rel=1e-6)
+
+
+@pytest.mark.parametrize("fraction, limit", [(0.3, 1 / 0.3), (0.7, 1 / 0.7)])
+def test_sampled_limit_with_a_fraction_of_a_frame(fraction, limit):
+    # z^2 + ((1 - f) K Ts - 1) z + f K Ts (Jury: f K Ts < 1 and (1 - 2 f) K Ts < 2): f = 0.3 is
+    # stable beyond K Ts = 2, up to 1 / 0.3.
+    kp_max = analysis.max_stable_kp_sampled(FX, 30.0, fraction)
+    assert kp_max * FX / 30.0 == pytest.approx(limit, rel=REL)
+    # recommended_kp searches up to that limit, not to K Ts = 2: a low margin asks for more than 2.
+    kp = analysis.recommended_kp(FX, fraction / 30.0, 15.0, camera_hz=30.0)
+    m = analysis.margins_of(analysis.sampled_heading_loop(kp, FX, 30.0, fraction))
+    assert m.phase_margin_deg == pytest.approx(15.0, abs=0.1)
+    assert m.gain_margin > 1
+
+
+def test_gain_margin_on_the_boundary_is_one():
+    # K Ts = 2 exactly: closed-loop pole at z = -1, neither stable nor unstable by a margin.
+    loop = ct.tf([2.0], [1.0, -1.0], 1 / 30)
+    assert max(abs(ct.poles(ct.feedback(loop, 1)))) == pytest.approx(1.0)
+    assert analysis.margins_of(loop).gain_margin == pytest.approx(1.0)
+
+
+def test_gain_margin_is_continuous_through_the_stability_limit():
+    # Lesson 4 finds the critical latency with a root finder on gain_margin - 1: there must be no
+    # gap (nan) or jump where the largest pole crosses |z| = 1.
+    from scipy.optimize import brentq
+
+    def margin(frames):
+        return analysis.margins_of(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)).gain_margin
+    frames = brentq(lambda d: margin(d) - 1, 2, 14, xtol=1e-12)
+    assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)) == pytest.approx(1.0, abs=1e-6)
+    assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames - 0.01)) < 1
+    assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames + 0.01)) > 1
+    grid = np.linspace(frames - 1e-6, frames + 1e-6, 21)
+    values = np.array([margin(d) for d in grid])
+    assert np.all(np.isfinite(values)) and np.all(np.diff(values) < 0)
