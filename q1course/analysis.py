@@ -25,21 +25,10 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from q1course._checks import real_number
 from q1course.camera import Q1_CAMERA, pixel_of_bearing
 from q1course.controller import Twist
 from q1course.vision import Target
-
-
-def _real(name, value, *, minimum=None, strict=False):
-    """``value`` as a finite float, optionally > / >= ``minimum``, or a clear error."""
-    if isinstance(value, bool) or not hasattr(value, "__float__"):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum}, got {value!r}")
-    return value
 
 
 def _order(pade_order):
@@ -49,7 +38,7 @@ def _order(pade_order):
 
 
 def _gain(kp, fx):
-    return _real("kp", kp, minimum=0, strict=True) * _real("fx", fx, minimum=0, strict=True)
+    return real_number("kp", kp, minimum=0, strict=True) * real_number("fx", fx, minimum=0, strict=True)
 
 
 def heading_loop(kp, fx, delay=0.0, pade_order=3):
@@ -73,7 +62,7 @@ def heading_loop(kp, fx, delay=0.0, pade_order=3):
         ``1 + L(s) = 0`` gives the closed-loop poles.
     """
     gain = _gain(kp, fx)
-    delay = _real("delay", delay, minimum=0)
+    delay = real_number("delay", delay, minimum=0)
     order = _order(pade_order)
     loop = ct.tf([gain], [1.0, 0.0])
     if delay > 0:
@@ -120,8 +109,8 @@ def sampled_heading_loop(kp, fx, camera_hz=30.0, delay_frames=0):
         Discrete-time, ``dt = 1 / camera_hz`` seconds.
     """
     gain = _gain(kp, fx)
-    period = 1.0 / _real("camera_hz", camera_hz, minimum=0, strict=True)
-    frames = _real("delay_frames", delay_frames, minimum=0)
+    period = 1.0 / real_number("camera_hz", camera_hz, minimum=0, strict=True)
+    frames = real_number("delay_frames", delay_frames, minimum=0)
     whole = math.floor(frames)
     fraction = frames - whole
     if fraction > 1 - 1e-9:  # 0.9999999999 frames is one frame, not a near-cancelling zero
@@ -141,8 +130,8 @@ def equivalent_delay(camera_hz=30.0, delay_frames=0.0):
     A zero-order hold delays the command by half a frame on average; use this ``delay`` in
     :func:`heading_loop` to compare the continuous model with :func:`sampled_heading_loop`.
     """
-    hz = _real("camera_hz", camera_hz, minimum=0, strict=True)
-    return (_real("delay_frames", delay_frames, minimum=0) + 0.5) / hz
+    hz = real_number("camera_hz", camera_hz, minimum=0, strict=True)
+    return (real_number("delay_frames", delay_frames, minimum=0) + 0.5) / hz
 
 
 @dataclass(frozen=True)
@@ -278,8 +267,8 @@ def max_stable_kp(fx, delay, pade_order=3):
     Computed from the gain margin of the Padé model, so it is what python-control predicts;
     ``inf`` when ``delay == 0`` (an integrator with no delay is stable at any gain).
     """
-    fx = _real("fx", fx, minimum=0, strict=True)
-    if _real("delay", delay, minimum=0) == 0:
+    fx = real_number("fx", fx, minimum=0, strict=True)
+    if real_number("delay", delay, minimum=0) == 0:
         return math.inf
     return margins(1.0 / fx, fx, delay, pade_order).gain_margin / fx
 
@@ -291,7 +280,7 @@ def max_stable_kp_sampled(fx, camera_hz=30.0, delay_frames=0):
     lowers the limit: with ``N`` whole frames ``z**(N+1) - z**N + K * Ts`` has its roots inside the
     unit circle for ``K * Ts < 2 * sin(pi / (2 * (2 * N + 1)))`` (one frame: ``< 1``).
     """
-    fx = _real("fx", fx, minimum=0, strict=True)
+    fx = real_number("fx", fx, minimum=0, strict=True)
     return margins_of(sampled_heading_loop(1.0 / fx, fx, camera_hz, delay_frames)).gain_margin / fx
 
 
@@ -322,9 +311,9 @@ def recommended_kp(fx, delay, min_phase_margin_deg=60.0, camera_hz=None, pade_or
     float
         ``kp`` in rad/s per pixel; ``inf`` for a continuous loop without delay (always 90 degrees).
     """
-    fx = _real("fx", fx, minimum=0, strict=True)
-    delay = _real("delay", delay, minimum=0)
-    pm_min = _real("min_phase_margin_deg", min_phase_margin_deg, minimum=0, strict=True)
+    fx = real_number("fx", fx, minimum=0, strict=True)
+    delay = real_number("delay", delay, minimum=0)
+    pm_min = real_number("min_phase_margin_deg", min_phase_margin_deg, minimum=0, strict=True)
     if pm_min >= 90:
         raise ValueError(f"min_phase_margin_deg must be < 90 (the integrator alone has 90), got {pm_min!r}")
     if camera_hz is None:
@@ -335,7 +324,7 @@ def recommended_kp(fx, delay, min_phase_margin_deg=60.0, camera_hz=None, pade_or
             return heading_loop(gain / fx, fx, delay, pade_order)
         upper = math.pi / (2 * delay)  # phase margin is 0 here
     else:
-        hz = _real("camera_hz", camera_hz, minimum=0, strict=True)
+        hz = real_number("camera_hz", camera_hz, minimum=0, strict=True)
 
         def loop(gain):
             return sampled_heading_loop(gain / fx, fx, hz, delay * hz)
@@ -429,15 +418,15 @@ def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA,
     """
     if not callable(controller):
         raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
-    bearing0 = _real("bearing0", bearing0)
+    bearing0 = real_number("bearing0", bearing0)
     distance0 = float(distance0)
     if not (distance0 > 0):
         raise ValueError(f"distance0 must be > 0 metres (or inf), got {distance0!r}")
-    period = 1.0 / _real("camera_hz", camera_hz, minimum=0, strict=True)
-    delay = _real("delay", delay, minimum=0)
-    frames = int(round(_real("duration", duration, minimum=0) / period)) + 1
-    stop_distance = _real("stop_distance", stop_distance, minimum=0)
-    ball_radius = _real("ball_radius", ball_radius, minimum=0)
+    period = 1.0 / real_number("camera_hz", camera_hz, minimum=0, strict=True)
+    delay = real_number("delay", delay, minimum=0)
+    frames = int(round(real_number("duration", duration, minimum=0) / period)) + 1
+    stop_distance = real_number("stop_distance", stop_distance, minimum=0)
+    ball_radius = real_number("ball_radius", ball_radius, minimum=0)
 
     far = math.isinf(distance0)
     goal = (0.0, 0.0) if far else (distance0 * math.cos(bearing0), distance0 * math.sin(bearing0))

@@ -28,6 +28,8 @@ What the article leaves open is made explicit here:
 import math
 from dataclasses import dataclass
 
+from q1course._checks import real_number
+
 _LOST_BEHAVIOURS = ("search", "stop")
 
 
@@ -45,18 +47,6 @@ class Twist:
 
     linear_x: float = 0.0
     angular_z: float = 0.0
-
-
-def _check_number(name, value, *, minimum=None, strict=False):
-    """``value`` as a finite float, optionally >= (or > if ``strict``) ``minimum``."""
-    if isinstance(value, bool) or not hasattr(value, "__float__") or isinstance(value, str):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum}, got {value!r}")
-    return value
 
 
 class PController:
@@ -105,33 +95,33 @@ class PController:
     def __init__(self, kp=0.01, image_width=640, max_angular=1.0, v_fast=0.2, v_slow=0.05,
                  center_tolerance=30, on_lost="search", search_rate=None, image_center_x=None,
                  stop_area=None):
-        self.kp = _check_number("kp", kp, minimum=0, strict=True)
+        self.kp = real_number("kp", kp, minimum=0, strict=True)
         if isinstance(image_width, bool) or not isinstance(image_width, int) and not (
                 hasattr(image_width, "__index__")):
             raise TypeError(f"image_width must be a positive int number of pixels, got {image_width!r}")
         if int(image_width) <= 0:
             raise ValueError(f"image_width must be a positive int number of pixels, got {image_width!r}")
         self.image_width = int(image_width)
-        self.max_angular = _check_number("max_angular", max_angular, minimum=0, strict=True)
-        self.v_fast = _check_number("v_fast", v_fast, minimum=0)
-        self.v_slow = _check_number("v_slow", v_slow, minimum=0)
-        self.center_tolerance = _check_number("center_tolerance", center_tolerance, minimum=0)
+        self.max_angular = real_number("max_angular", max_angular, minimum=0, strict=True)
+        self.v_fast = real_number("v_fast", v_fast, minimum=0)
+        self.v_slow = real_number("v_slow", v_slow, minimum=0)
+        self.center_tolerance = real_number("center_tolerance", center_tolerance, minimum=0)
         if on_lost not in _LOST_BEHAVIOURS:
             raise ValueError(f"on_lost must be one of {_LOST_BEHAVIOURS}, got {on_lost!r}")
         self.on_lost = on_lost
         if search_rate is None:
             search_rate = min(0.5, self.max_angular)
-        self.search_rate = _check_number("search_rate", search_rate, minimum=0, strict=True)
+        self.search_rate = real_number("search_rate", search_rate, minimum=0, strict=True)
         if self.search_rate > self.max_angular:
             raise ValueError(f"search_rate must be <= max_angular ({self.max_angular} rad/s), "
                              f"got {self.search_rate!r}")
         if image_center_x is None:
             image_center_x = self.image_width / 2
-        self.image_center_x = _check_number("image_center_x", image_center_x)
+        self.image_center_x = real_number("image_center_x", image_center_x)
         if not 0 <= self.image_center_x <= self.image_width:
             raise ValueError(f"image_center_x must lie in [0, image_width={self.image_width}] pixels, "
                              f"got {self.image_center_x!r}")
-        self.stop_area = None if stop_area is None else _check_number(
+        self.stop_area = None if stop_area is None else real_number(
             "stop_area", stop_area, minimum=0, strict=True)
         self.last_error = None
         self._last_side = 1.0  # +1: last seen left of centre (or never seen), -1: right
