@@ -14,8 +14,9 @@ import math
 import numpy as np
 
 from q1course import sim
+from q1course._checks import real_number
 from q1course.controller import PController
-from q1course.loop import _finite, _positive, follow
+from q1course.loop import follow
 
 
 # --- a heading step, and how fast it decays ---------------------------------------------------
@@ -52,7 +53,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     if world.scenario == "moving":
         raise ValueError("world must hold a resting ball (scenario 'static', 'behind' or 'distractor'), "
                          "got scenario 'moving', whose ball follows its path")
-    bearing, distance = _finite("bearing", bearing), _positive("distance", distance)
+    bearing = real_number("bearing", bearing)
+    distance = real_number("distance", distance, minimum=0, strict=True)
     scale = 640 / world.width
     controller = PController(kp=0.01 * scale if kp is None else kp, image_width=world.width,
                              center_tolerance=30 / scale, v_fast=0.0, v_slow=0.0)

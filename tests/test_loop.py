@@ -238,6 +238,17 @@ def test_step_metrics_of_closed_forms():
     assert experiments.step_metrics(t, error)["overshoot_pct"] == pytest.approx(16.3, abs=0.1)
 
 
+def test_step_response_refuses_bad_arguments():
+    with sim.World(seed=0, width=64, height=48) as world:
+        with pytest.raises(TypeError, match="bearing"):
+            experiments.step_response(world, "3 degrees")
+        with pytest.raises(ValueError, match="distance"):
+            experiments.step_response(world, 0.1, distance=0.0)
+    with sim.World(seed=0, scenario="moving", width=64, height=48) as world:
+        with pytest.raises(ValueError, match="moving"):
+            experiments.step_response(world, 0.1)
+
+
 def test_heading_loop_stable_and_unstable_where_lesson_3_says():
     # Lesson 3's sampled model: at 320 px the article's loop (K = 5.3 /s) is stable up to 8
     # frames of latency and unstable from 9. Check well inside either side, in MuJoCo.
