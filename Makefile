@@ -49,7 +49,7 @@ exercises: $(INSTALLED)
 	$(PY) -m q1course exercises
 
 bench: doctor
-	for script in benchmarks/*.py; do $(PY) $$script || exit 1; done
+	for script in benchmarks/bench_*.py; do $(PY) $$script || exit 1; done
 
 clean:
 	rm -rf $(VENV) .pytest_cache

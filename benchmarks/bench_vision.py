@@ -22,26 +22,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import article
 from q1course import ASSETS, vision
 
-KERNEL = np.ones((5, 5), np.uint8)
-
-
-def article_detector(bgr):
-    """The article's color_detector callback body, written plainly (no checks)."""
-    hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-    mask1 = cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255]))
-    mask2 = cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255]))
-    mask = cv2.bitwise_or(mask1, mask2)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, KERNEL)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, KERNEL)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if contours:
-        largest = max(contours, key=cv2.contourArea)
-        moments = cv2.moments(largest)
-        if moments["m00"] != 0:
-            return int(moments["m10"] / moments["m00"]), int(moments["m01"] / moments["m00"])
-    return None
+article_detector = article.detector
 
 
 def _images():
