@@ -105,44 +105,23 @@ def plot_episode(episode, figsize=(8, 6.5), dpi=80):
 
 
 # --- command line ----------------------------------------------------------------------------
-def _arg_positive(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return value
+def _argument(convert, accept, expected):
+    """An argparse type: ``convert`` the text, keep it if ``accept(value)``, else say what was expected."""
+    def parse(text):
+        try:
+            value = convert(text)
+        except ValueError:
+            value = None
+        if value is None or not accept(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+    return parse
 
 
-def _arg_count(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return value
-
-
-def _arg_latency(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number of frames >= 0, got {text!r}")
-    return value
-
-
-def _arg_pixels(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}") from None
-    if not 16 <= value <= 4096:
-        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..4096, got {text!r}")
-    return value
+_arg_positive = _argument(float, lambda v: math.isfinite(v) and v > 0, "a number > 0")
+_arg_count = _argument(int, lambda v: v >= 0, "a whole number >= 0")
+_arg_latency = _argument(float, lambda v: math.isfinite(v) and v >= 0, "a number of frames >= 0")
+_arg_pixels = _argument(int, lambda v: 16 <= v <= 4096, "a whole number of pixels in 16..4096")
 
 
 def _parser():

@@ -201,31 +201,30 @@ def test_explicit_mujoco_gl_wins(monkeypatch):
     assert _gl.choose_backend() == "osmesa"
 
 
-def test_headless_machine_gets_egl(monkeypatch):
+@pytest.fixture
+def headless_linux(monkeypatch):
+    """A Linux machine without a display on which nobody set MUJOCO_GL."""
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr(_gl.sys, "platform", "linux")
-    monkeypatch.setattr(_gl, "_loadable", lambda name: name == "EGL")
-    monkeypatch.delitem(_gl.sys.modules, "mujoco")
+    return monkeypatch
+
+
+def test_headless_machine_gets_egl(headless_linux):
+    headless_linux.setattr(_gl, "_loadable", lambda name: name == "EGL")
+    headless_linux.delitem(_gl.sys.modules, "mujoco")
     assert _gl.choose_backend() == "egl"
 
 
-def test_mujoco_imported_too_early_gets_a_clear_error(monkeypatch):
-    monkeypatch.delenv("MUJOCO_GL", raising=False)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(_gl.sys, "platform", "linux")
+def test_mujoco_imported_too_early_gets_a_clear_error(headless_linux):
     with pytest.raises(_gl.RenderingUnavailable, match="Import q1course.sim before mujoco"):
         _gl.choose_backend()  # mujoco is in sys.modules: this test module imported it
 
 
-def test_no_backend_names_the_packages_to_install(monkeypatch):
-    monkeypatch.setenv("MUJOCO_GL", "")  # empty counts as unset (MuJoCo itself would pick glfw and fail)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(_gl.sys, "platform", "linux")
-    monkeypatch.setattr(_gl, "_loadable", lambda name: False)
-    monkeypatch.delitem(_gl.sys.modules, "mujoco")
+def test_no_backend_names_the_packages_to_install(headless_linux):
+    headless_linux.setenv("MUJOCO_GL", "")  # empty counts as unset (MuJoCo itself would pick glfw and fail)
+    headless_linux.setattr(_gl, "_loadable", lambda name: False)
+    headless_linux.delitem(_gl.sys.modules, "mujoco")
     with pytest.raises(_gl.RenderingUnavailable, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
         _gl.choose_backend()
