@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 from q1course._checks import real_number
+from q1course.camera import Q1_CAMERA
 
 _LOST_BEHAVIOURS = ("search", "stop")
 
@@ -167,3 +168,25 @@ class PController:
         if error != 0:
             self._last_side = math.copysign(1.0, error)
         return Twist(linear_x=linear_x, angular_z=angular_z)
+
+
+def article_controller(intrinsics, **overrides):
+    """The article's controller for another camera: the same steering per radian of bearing.
+
+    The article's ``kp = 0.01`` rad/s per pixel and 30 px dead-band are for the Q1's camera at
+    640x480 (``fx`` = 529.08 px). A pixel spans ``1 / fx`` radians, so a camera with focal length
+    ``fx`` needs ``kp * 529.08 / fx`` and a dead-band of ``30 * fx / 529.08`` pixels to steer the
+    same; for the Q1's lens at 320x240 that is kp = 0.02 and 15 px. At 640x480 this is exactly
+    ``PController()``.
+
+    Parameters
+    ----------
+    intrinsics : camera.Intrinsics
+        The camera the controller's pixels come from (e.g. ``world.intrinsics``).
+    **overrides
+        Any other :class:`PController` argument; ``kp`` or ``center_tolerance`` given here win.
+    """
+    scale = Q1_CAMERA.fx / intrinsics.fx
+    arguments = {"kp": 0.01 * scale, "image_width": intrinsics.width, "center_tolerance": 30 / scale}
+    arguments.update(overrides)
+    return PController(**arguments)

@@ -15,7 +15,7 @@ import numpy as np
 
 from q1course import sim
 from q1course._checks import real_number
-from q1course.controller import PController
+from q1course.controller import article_controller
 from q1course.loop import follow
 
 
@@ -34,7 +34,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     bearing : float
         Initial bearing of the ball in radians; keep it inside the field of view.
     kp : float or None
-        Steering gain in rad/s per pixel; default the article's 0.01 scaled to the image width.
+        Steering gain in rad/s per pixel; default the article's, scaled to the camera (see
+        :func:`~q1course.controller.article_controller`).
     latency_frames : float
         Command latency in frames, >= 0.
     duration : float
@@ -55,9 +56,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
                          "got scenario 'moving', whose ball follows its path")
     bearing = real_number("bearing", bearing)
     distance = real_number("distance", distance, minimum=0, strict=True)
-    scale = 640 / world.width
-    controller = PController(kp=0.01 * scale if kp is None else kp, image_width=world.width,
-                             center_tolerance=30 / scale, v_fast=0.0, v_slow=0.0)
+    overrides = {} if kp is None else {"kp": kp}
+    controller = article_controller(world.intrinsics, v_fast=0.0, v_slow=0.0, **overrides)
     world.reset()
     world.place_robot(0.0, 0.0, 0.0)
     world.place_ball(distance * math.cos(bearing), distance * math.sin(bearing))

@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from q1course import sim, vision
-from q1course.controller import PController, Twist
+from q1course.controller import Twist, article_controller
 
 TOUCH_DISTANCE = 0.13
 """Robot-centre to ball-centre distance (metres) counted as touching the ball.
@@ -305,17 +305,6 @@ class Episode:
 
 
 # --- the loop --------------------------------------------------------------------------------
-def _default_controller(image_width):
-    """The article's controller for an image ``image_width`` pixels wide.
-
-    Its gain is rad/s per *pixel*: on a narrower image each pixel spans a wider angle, so the
-    same steering in rad/s per radian needs ``kp`` and the dead-band scaled by ``640 / width``.
-    At 640 px this is exactly ``PController()``.
-    """
-    scale = 640 / image_width
-    return PController(kp=0.01 * scale, image_width=image_width, center_tolerance=30 / scale)
-
-
 def _check_target(target):
     if target is None:
         return None
@@ -398,8 +387,8 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
         :func:`q1course.vision.find_target`. Anything with ``.x`` and ``.y`` (pixels) will do.
     controller : callable or None
         ``Target | None -> Twist | None``; ``None`` returned keeps the last command (as in ROS).
-        Default: the article's :class:`~q1course.controller.PController` (kp = 0.01 rad/s per px at
-        640 px, scaled to the world's image width so it steers the same in rad/s per radian).
+        Default: the article's controller for the world's camera,
+        :func:`~q1course.controller.article_controller` (exactly ``PController()`` at 640x480).
         If it has ``reset()``, it is called first, so runs do not depend on earlier ones; if it
         has ``image_width``, it must match the world's.
     duration : float
@@ -430,7 +419,7 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     if not callable(detector):
         raise TypeError(f"detector must be callable bgr -> Target | None, got {detector!r}")
     if controller is None:
-        controller = _default_controller(world.width)
+        controller = article_controller(world.intrinsics)
     if not callable(controller):
         raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
     width = getattr(controller, "image_width", None)

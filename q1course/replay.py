@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from q1course import sim
-from q1course.controller import PController
+from q1course.controller import article_controller
 from q1course.loop import follow
 
 
@@ -171,10 +171,10 @@ def main(argv=None):
         parser.print_usage(sys.stderr)
         print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
         return 2
-    scale = 640 / args.width
-    controller = PController(kp=args.kp if args.kp is not None else 0.01 * scale, image_width=args.width,
-                             center_tolerance=30 / scale, on_lost=args.on_lost, stop_area=args.stop_area)
     with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
+        overrides = {} if args.kp is None else {"kp": args.kp}
+        controller = article_controller(world.intrinsics, on_lost=args.on_lost, stop_area=args.stop_area,
+                                        **overrides)
         episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
                          latency_frames=args.latency_frames, record=not args.no_video,
                          record_fps=min(args.fps, args.camera_hz), progress=True)

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from q1course.controller import PController, Twist
+from q1course.camera import Q1_CAMERA, Q1_FOVY_DEG, Intrinsics
+from q1course.controller import PController, Twist, article_controller
 from q1course.vision import Target
 
 
@@ -134,3 +135,21 @@ def test_bad_targets():
         controller((300, 240))
     with pytest.raises(ValueError, match="target.x"):
         controller(at(math.nan))
+
+
+# --- the article's controller for another camera ---------------------------------------------
+@pytest.mark.parametrize("size", [(640, 480), (320, 240), (320, 480), (800, 480), (160, 120)])
+def test_article_controller_keeps_the_article_loop_gain_for_any_camera(size):
+    intrinsics = Intrinsics.from_fovy(Q1_FOVY_DEG, *size)
+    controller = article_controller(intrinsics)
+    # Loop gain K = kp * fx (1/s) and the dead-band in radians are the article's at 640x480.
+    assert controller.kp * intrinsics.fx == pytest.approx(0.01 * 529.077063, rel=1e-6)
+    assert controller.center_tolerance / intrinsics.fx == pytest.approx(30 / 529.077063, rel=1e-6)
+    assert controller.image_width == size[0]
+
+
+def test_article_controller_at_640x480_is_the_article_default():
+    controller = article_controller(Q1_CAMERA, on_lost="stop")
+    default = PController(on_lost="stop")
+    assert (controller.kp, controller.center_tolerance, controller.image_width) == (
+        default.kp, default.center_tolerance, default.image_width)
