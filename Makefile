@@ -10,7 +10,11 @@ NBVAL := --nbval --nbval-current-env --nbval-cell-timeout=900 --nbval-sanitize-w
 .PHONY: lab test unit notebooks doctor gl-libs exercises bench clean
 
 $(INSTALLED): environment.txt pyproject.toml
-	$(PYTHON) -m venv $(VENV)
+	@# Debian's python3 comes without venv's pip bootstrap (package python3-venv): install it, try again.
+	@$(PYTHON) -m venv $(VENV) 2>/dev/null || { rm -rf $(VENV); [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv >/dev/null && \
+		$(PYTHON) -m venv $(VENV); } || \
+		{ echo "Python's venv does not work here. Install it with: sudo apt-get install python3-venv"; exit 1; }
 	$(PY) -m pip install --quiet pip==26.3
 	$(PY) -m pip install --quiet -r environment.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
@@ -18,15 +22,18 @@ $(INSTALLED): environment.txt pyproject.toml
 	$(PY) -c "import matplotlib.pyplot"
 	touch $@
 
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0
+
 # MuJoCo renders headless through EGL (Mesa's software renderer where there is no GPU).
 gl-libs:
-	@if ldconfig -p | grep -q 'libEGL_mesa.so.0' && ldconfig -p | grep -q 'libEGL.so.1'; then :; \
+	@# ctypes finds libraries through /sbin/ldconfig itself (not on a normal user's PATH).
+	@if $(PYTHON) -c "import ctypes.util as u, sys; sys.exit(not (u.find_library('EGL') and u.find_library('OpenGL')))"; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-		echo "Installing the OpenGL libraries MuJoCo renders with (libegl1 libegl-mesa0 libgl1-mesa-dri)"; \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; \
+		echo "Installing the OpenGL libraries MuJoCo renders with ($(GL_PACKAGES))"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GL_PACKAGES) >/dev/null; \
 	else \
 		echo "MuJoCo needs EGL to render without a display. Install it with:"; \
-		echo "    sudo apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri"; \
+		echo "    sudo apt-get install $(GL_PACKAGES)"; \
 		echo "(or run on a machine with a display; see README.md)"; exit 1; \
 	fi
 

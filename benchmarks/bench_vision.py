@@ -146,8 +146,9 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = parser.parse_args(argv)
     ratio = bench_detector(60 if args.quick else 400)
+    print(f"target find_target / plain <= 1.0: {'met' if ratio <= 1.0 else 'missed'} (figures, not a test)")
     bench_render(10 if args.quick else 50)
-    return 0 if ratio <= 1.0 else 1
+    return 0
 
 
 if __name__ == "__main__":

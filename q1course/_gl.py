@@ -10,7 +10,7 @@ import ctypes.util
 import os
 import sys
 
-DEBIAN_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri"
+DEBIAN_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
 
 
 class RenderingUnavailable(RuntimeError):
@@ -57,13 +57,14 @@ def choose_backend():
         )
     if sys.platform in ("darwin", "win32") or _has_display():
         chosen = "glfw"
-    elif _loadable("EGL"):
+    elif _loadable("EGL") and _loadable("OpenGL"):  # PyOpenGL's EGL platform needs libOpenGL too
         chosen = "egl"
     elif _loadable("OSMesa"):
         chosen = "osmesa"
     else:
         raise RenderingUnavailable(
-            "MuJoCo cannot render here: there is no display and neither EGL nor OSMesa was found. "
+            "MuJoCo cannot render here: there is no display and neither EGL (with libOpenGL) nor OSMesa "
+            "was found. "
             f"On Debian/Ubuntu install them with: sudo apt-get install {DEBIAN_PACKAGES} "
             "(or set MUJOCO_GL yourself)."
         )

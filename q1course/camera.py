@@ -64,7 +64,7 @@ Q1_FOVY_DEG = 48.8
 """Vertical field of view of the Q1's camera (a Raspberry Pi Camera v2: 62.2 x 48.8 degrees)."""
 
 Q1_CAMERA = Intrinsics.from_fovy(Q1_FOVY_DEG, 640, 480)
-"""The simulated Q1's forward camera at 640 x 480 (fx = fy = 529.0 pixels)."""
+"""The simulated Q1's forward camera at 640 x 480 (fx = fy = 529.08 pixels)."""
 
 
 def _check_intrinsics(intrinsics):

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 from q1course import ASSETS
 
-PACKAGES = ("numpy", "opencv-python-headless", "mujoco", "control", "matplotlib", "jupyterlab", "nbval")
+PACKAGES = ("numpy", "opencv-python-headless", "mujoco", "control", "scipy", "matplotlib", "mediapy", "imageio-ffmpeg",
+            "tqdm", "nbclient", "jupyterlab", "nbval")
 
 
 @dataclass(frozen=True)

@@ -65,13 +65,20 @@ def ground_truth(name):
     return table[name]
 
 
+def _read(path, flags):
+    image = cv2.imread(str(path), flags)
+    if image is None:  # cv2.imread says nothing when a file is missing or unreadable
+        raise FileNotFoundError(f"test image {path} is missing or unreadable: run python assets/render_images.py")
+    return image
+
+
 def load(name):
     """Test image ``name`` as BGR uint8, shape (480, 640, 3)."""
     ground_truth(name)
-    return cv2.imread(str(IMAGES / f"{name}.png"), cv2.IMREAD_COLOR)
+    return _read(IMAGES / f"{name}.png", cv2.IMREAD_COLOR)
 
 
 def load_mask(name):
     """The ball's visible pixels in test image ``name``: uint8 (480, 640) of 0/255."""
     ground_truth(name)
-    return cv2.imread(str(IMAGES / f"{name}_mask.png"), cv2.IMREAD_GRAYSCALE)
+    return _read(IMAGES / f"{name}_mask.png", cv2.IMREAD_GRAYSCALE)

@@ -16,7 +16,7 @@ def test_unknown_command_is_refused_with_the_list(capsys):
 
 def test_no_command_prints_usage_and_fails(capsys):
     assert main([]) == 2
-    assert "usage: q1course COMMAND" in capsys.readouterr().out
+    assert "usage: q1course COMMAND" in capsys.readouterr().err
 
 
 def test_every_command_has_help():

@@ -212,7 +212,7 @@ def headless_linux(monkeypatch):
 
 
 def test_headless_machine_gets_egl(headless_linux):
-    headless_linux.setattr(_gl, "_loadable", lambda name: name == "EGL")
+    headless_linux.setattr(_gl, "_loadable", lambda name: name in ("EGL", "OpenGL"))
     headless_linux.delitem(_gl.sys.modules, "mujoco")
     assert _gl.choose_backend() == "egl"
 
@@ -226,5 +226,12 @@ def test_no_backend_names_the_packages_to_install(headless_linux):
     headless_linux.setenv("MUJOCO_GL", "")  # empty counts as unset (MuJoCo itself would pick glfw and fail)
     headless_linux.setattr(_gl, "_loadable", lambda name: False)
     headless_linux.delitem(_gl.sys.modules, "mujoco")
-    with pytest.raises(_gl.RenderingUnavailable, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
+    with pytest.raises(_gl.RenderingUnavailable, match="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"):
+        _gl.choose_backend()
+
+
+def test_egl_without_libopengl_is_not_chosen(headless_linux):
+    headless_linux.setattr(_gl, "_loadable", lambda name: name == "EGL")
+    headless_linux.delitem(_gl.sys.modules, "mujoco")
+    with pytest.raises(_gl.RenderingUnavailable, match="libopengl0"):
         _gl.choose_backend()
