@@ -408,3 +408,49 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
         assert case.expected == pytest.approx(((v - w * b / 2) / r, (v + w * b / 2) / r))
     for case in tasks["01.bgr_to_hsv"].cases():
         assert case.expected == cv2.cvtColor(np.uint8([[case.args]]), cv2.COLOR_BGR2HSV)[0, 0].tolist()
+
+
+# -- numeric checks: NaN and infinities are never "close enough" -----------------------------
+def test_close_is_false_for_nan_and_number_rejects_non_finite():
+    from q1course.grading.checks import close, number
+
+    assert close(1.0, 1.4, abs_tol=0.5) and not close(1.0, 1.6, abs_tol=0.5)
+    assert not close(math.nan, 1.0, abs_tol=1e9) and not close(1.0, math.nan, abs_tol=1e9)
+    assert [number(v) for v in (2, 2.5, math.nan, math.inf, -math.inf, True, "1")] == [2.0, 2.5, None, None, None,
+                                                                                        None, None]
+
+
+@pytest.mark.parametrize("nan_of", ["number", "first", "last"])
+def test_every_numeric_check_rejects_nan(nan_of):
+    """Each task's check on its first case, fed the expected answer with NaN in one place."""
+    nan = math.nan
+
+    def spoil(numbers):
+        numbers = list(numbers)
+        numbers[0 if nan_of in ("number", "first") else -1] = nan
+        return numbers
+
+    def target(fields):
+        return {"__object__": "X", "fields": fields}
+
+    tasks = {t.id: t for lesson in LESSONS for t in tasks_of(lesson)}
+    spoiled = {
+        "01.bgr_to_hsv": lambda e: spoil(e),
+        "02.moments_centroid": lambda e: spoil(e),
+        "02.largest_blob_centroid": lambda e: spoil(e),
+        "02.detect": lambda e: target(dict(zip(("x", "y", "area"), spoil((e.x, e.y, e.area))))),
+        "02.pixel_to_bearing": lambda e: nan,
+        "03.article_command": lambda e: target(dict(zip(("linear_x", "angular_z"), spoil((e.linear_x, e.angular_z))))),
+        "03.heading_margins": lambda e: spoil(e),
+        "03.max_stable_kp": lambda e: nan,
+        "03.choose_kp": lambda e: nan,
+        "04.wheel_speeds": lambda e: spoil(e),
+        "04.body_twist": lambda e: spoil(e),
+    }
+    for task_id, make in spoiled.items():
+        task = tasks[task_id]
+        case = next(c for c in task.cases() if c.expected is not None)
+        if task_id == "02.detect":  # the right answer passes, so the NaN is what fails
+            assert task.check(target({"x": case.expected.x, "y": case.expected.y, "area": case.expected.area}),
+                              case) is None
+        assert task.check(make(case.expected), case) is not None, task_id

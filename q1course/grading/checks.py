@@ -25,14 +25,24 @@ def mask_problem(value, expected):
 
 
 def number(value):
-    """``value`` as a float if it is a real number (bools are not), else None."""
+    """``value`` as a float if it is a finite real number (bools, NaN and infinities are not), else None."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
-    return float(value)
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def close(value, expected, abs_tol=0.0, rel_tol=0.0):
+    """True if ``value`` is within ``abs_tol`` or ``rel_tol * max(|value|, |expected|)`` of ``expected``.
+
+    The one comparison every numeric check uses: :func:`math.isclose`, which is False for NaN
+    (``abs(nan - e) > tol`` is False too, so a "too far?" test would wave NaN through).
+    """
+    return math.isclose(value, expected, abs_tol=abs_tol, rel_tol=rel_tol)
 
 
 def point_problem(value, expected, tolerance, what="(x, y)"):
-    """Compare a returned point (or None) with the expected one, within ``tolerance`` per axis."""
+    """Compare a returned point (or None) with the expected one, within ``tolerance`` pixels per axis."""
     if expected is None:
         return None if value is None else f"returned {describe(value)}; None was expected (nothing to find)"
     if value is None:
@@ -40,8 +50,8 @@ def point_problem(value, expected, tolerance, what="(x, y)"):
     if not isinstance(value, list) or len(value) != len(expected):
         return f"returned {describe(value)}; a tuple {what} of numbers was expected"
     numbers = [number(v) for v in value]
-    if any(n is None or not math.isfinite(n) for n in numbers):
+    if any(n is None for n in numbers):
         return f"{what} must hold finite numbers"
-    if any(abs(n - e) > tolerance for n, e in zip(numbers, expected)):
+    if not all(close(n, e, abs_tol=tolerance) for n, e in zip(numbers, expected)):
         return f"off by more than {tolerance} in at least one coordinate"
     return None

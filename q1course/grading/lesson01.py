@@ -8,7 +8,7 @@ import numpy as np
 from q1course import vision
 
 from . import scenes
-from .checks import mask_problem, number
+from .checks import close, mask_problem, number
 from .tasks import Case, Task, describe, load_cases
 
 LESSON = "01_hsv_segmentation"
@@ -32,15 +32,15 @@ def _check_hsv(value, case):
         return f"returned {describe(value)}; a tuple (h, s, v) was expected"
     numbers = [number(v) for v in value]
     if any(n is None for n in numbers):
-        return "(h, s, v) must be three numbers"
+        return "(h, s, v) must be three finite numbers"
     h, s, v = numbers
     eh, es, ev = case.expected
     # OpenCV's 8-bit conversion uses fixed-point tables: allow its rounding (one level), and
     # measure hue around the circle, where 179 and 0 are neighbours.
-    hue_gap = min(abs(h - eh), 180 - abs(h - eh))
     if not (0 <= h < 180):
         return f"hue {h:g} is outside OpenCV's 0..179"
-    if hue_gap > 1 or abs(s - es) > 1 or abs(v - ev) > 1:
+    hue_gap = min(abs(h - eh), 180 - abs(h - eh))
+    if not (close(hue_gap, 0, abs_tol=1) and close(s, es, abs_tol=1) and close(v, ev, abs_tol=1)):
         return "differs from OpenCV's HSV by more than one level"
     return None
 

@@ -8,7 +8,7 @@ import numpy as np
 from q1course import camera, images, vision
 
 from . import scenes
-from .checks import number, point_problem
+from .checks import close, number, point_problem
 from .tasks import Case, Task, describe, load_cases
 
 LESSON = "02_centroid"
@@ -76,7 +76,7 @@ def _check_detect(value, case):
     if point:
         return f"centroid {point}"
     area = number(fields["area"])
-    if area is None or abs(area - expected.area) > 0.01 * expected.area + 1:
+    if area is None or not close(area, expected.area, abs_tol=0.01 * expected.area + 1):
         return "area differs from the blob's contour area by more than 1 %"
     return None
 
@@ -93,9 +93,9 @@ def _bearing_cases():
 def _check_bearing(value, case):
     angle = number(value)
     if angle is None:
-        return f"returned {describe(value)}; an angle in radians (float) was expected"
-    if abs(angle - case.expected) > 1e-6:
-        sign = " (check the sign: left of centre is positive)" if abs(angle + case.expected) < 1e-6 else ""
+        return f"returned {describe(value)}; a finite angle in radians (float) was expected"
+    if not close(angle, case.expected, abs_tol=1e-6):
+        sign = " (check the sign: left of centre is positive)" if close(-angle, case.expected, abs_tol=1e-6) else ""
         return f"angle is off by more than 1e-6 rad{sign}"
     return None
 

@@ -7,7 +7,7 @@ from q1course import analysis
 from q1course.controller import PController
 from q1course.vision import Target
 
-from .checks import number
+from .checks import close, number
 from .tasks import Case, Task, describe, load_cases
 
 LESSON = "03_p_control_analysis"
@@ -35,10 +35,10 @@ def _check_command(value, case):
         return f"returned {describe(value)}; a controller.Twist(linear_x, angular_z) was expected"
     linear, angular = number(fields["linear_x"]), number(fields["angular_z"])
     if linear is None or angular is None:
-        return "linear_x and angular_z must be numbers"
-    if abs(linear - case.expected.linear_x) > 1e-9:
+        return "linear_x and angular_z must be finite numbers"
+    if not close(linear, case.expected.linear_x, abs_tol=1e-9):
         return "linear_x is not the article's speed for this error"
-    if abs(angular - case.expected.angular_z) > 1e-9:
+    if not close(angular, case.expected.angular_z, abs_tol=1e-9):
         return "angular_z is not the article's clamped kp * error"
     return None
 
@@ -57,11 +57,11 @@ def _check_margins(value, case):
         return f"returned {describe(value)}; a tuple (phase_margin_deg, crossover_rad_s, gain_margin) was expected"
     pm, wc, gm = (number(v) for v in value)
     e_pm, e_wc, e_gm = case.expected
-    if abs(pm - e_pm) > 0.5:
-        return "phase margin off by more than 0.5 degree" + (" (degrees, not radians?)" if abs(math.degrees(pm) - e_pm) < 1 else "")
-    if abs(wc - e_wc) > 0.01 * e_wc:
+    if not close(pm, e_pm, abs_tol=0.5):
+        return "phase margin off by more than 0.5 degree" + (" (degrees, not radians?)" if close(math.degrees(pm), e_pm, abs_tol=1) else "")
+    if not close(wc, e_wc, abs_tol=0.01 * abs(e_wc)):
         return "crossover frequency off by more than 1 %"
-    if abs(gm - e_gm) > 0.01 * e_gm:
+    if not close(gm, e_gm, abs_tol=0.01 * abs(e_gm)):
         return "gain margin off by more than 1 % (a factor, not dB)"
     return None
 
@@ -74,8 +74,8 @@ def _limit_cases():
 def _check_limit(value, case):
     kp = number(value)
     if kp is None:
-        return f"returned {describe(value)}; a gain in rad/s per pixel (float) was expected"
-    if abs(kp - case.expected) > 0.01 * case.expected:
+        return f"returned {describe(value)}; a finite gain in rad/s per pixel (float) was expected"
+    if not close(kp, case.expected, abs_tol=0.01 * abs(case.expected)):
         return "off by more than 1 %"
     return None
 
@@ -88,7 +88,7 @@ def _choice_cases():
 
 def _check_choice(value, case):
     kp = number(value)
-    if kp is None or not kp > 0 or not math.isfinite(kp):
+    if kp is None or not kp > 0:
         return f"returned {describe(value)}; a positive gain in rad/s per pixel was expected"
     fx, delay = case.args
     if analysis.margins(kp, fx, delay).phase_margin_deg < PHASE_MARGIN_DEG - 0.1:

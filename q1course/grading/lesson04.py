@@ -8,12 +8,11 @@ as JSON. So the student's code cannot see or move the world, and the verdict is 
 """
 
 import functools
-import math
 
 from q1course import loop, sim
 from q1course.controller import Twist
 
-from .checks import number
+from .checks import close, number
 from .stopping import judge
 from .tasks import Case, Outcome, Task, describe, load_cases
 
@@ -28,8 +27,8 @@ def _data():
 
 def _pair_problem(value, expected, what):
     if not isinstance(value, list) or len(value) != 2 or any(number(v) is None for v in value):
-        return f"returned {describe(value)}; a tuple {what} of two numbers was expected"
-    if any(abs(number(v) - e) > 1e-9 * max(1.0, abs(e)) for v, e in zip(value, expected)):
+        return f"returned {describe(value)}; a tuple {what} of two finite numbers was expected"
+    if not all(close(number(v), e, abs_tol=1e-9 * max(1.0, abs(e))) for v, e in zip(value, expected)):
         return f"{what} differs from the kinematics by more than 1e-9"
     return None
 
@@ -68,7 +67,7 @@ class _Remote:
             return None  # publishes nothing: the robot keeps its last command (ROS semantics)
         fields = value.get("fields") if isinstance(value, dict) and "__object__" in value else None
         speeds = [number((fields or {}).get(k)) for k in ("linear_x", "angular_z")]
-        if not fields or any(s is None or not math.isfinite(s) for s in speeds):
+        if not fields or any(s is None for s in speeds):
             raise _Broken(f"frame {self.frame}: returned {describe(value)}; a Twist of finite numbers was expected")
         return Twist(*speeds)
 
