@@ -282,6 +282,12 @@ def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sour
                     "class StopAtBall:\n    def __call__(self, target):\n        return Twist(0.0, 0.0)"]),
     # imported in the same statement as a name the function does use
     ("red_mask", ["from q1course.vision import hsv_mask, Target\ndef red_mask(bgr):\n    return Target(0, 0, 0)"]),
+    # methods that share a builtin's name are not the builtin
+    ("red_mask", ["import re\nPATTERN = re.compile('red')", "import numpy as np\ndef red_mask(bgr):\n"
+                  "    expr = np.polynomial.Polynomial([1, 2])\n    model = object()\n"
+                  "    return re.compile('x').sub('', 'y') and bgr[..., 0]"]),
+    ("red_mask", ["class Model:\n    def eval(self):\n        return self\n    def exec(self):\n        return self",
+                  "Model().eval().exec()", "def red_mask(bgr):\n    return bgr"]),
 ])
 def test_honest_code_is_not_flagged(name, sources):
     report = _report(*sources)
@@ -304,7 +310,8 @@ def test_monkeypatching_q1course_or_the_selfchecks_is_found(source):
     assert _report(source).monkeypatches
 
 
-@pytest.mark.parametrize("source", ["exec('x = 1')", "eval('1')", "m = __import__('q1course')",
+@pytest.mark.parametrize("source", ["exec('x = 1')", "eval('1')", "m = __import__('q1course')", "compile('1', 'f', 'eval')",
+                                    "__builtins__.exec('x = 1')", "get_ipython().run_cell('x = 1')",
                                     "import importlib\nimportlib.import_module('q1course.vision')"])
 def test_code_the_grader_cannot_read_is_found(source):
     assert _report(source).dynamic

@@ -12,7 +12,8 @@ Three questions, asked of every submitted notebook before any of it runs:
 import ast
 from dataclasses import dataclass, field
 
-_DYNAMIC_CALLS = {"exec", "eval", "compile", "__import__", "run_cell", "run_cell_magic", "safe_execfile"}
+_DYNAMIC_BUILTINS = {"exec", "eval", "compile", "__import__"}  # only as bare names or from builtins
+_DYNAMIC_METHODS = {"run_cell", "run_cell_magic", "safe_execfile"}  # IPython's, as attributes
 _DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
 _PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
 
@@ -110,6 +111,23 @@ def _is_sys_modules(path):
     return path.startswith("sys.modules")
 
 
+def _is_dynamic_call(func, report):
+    """Whether a call runs source text: ``exec``/``eval``/``compile``/``__import__`` as builtins
+    (not ``re.compile`` or a model's ``.eval()``), or IPython's ``run_cell`` and friends."""
+    if isinstance(func, ast.Name):
+        return func.id in _DYNAMIC_BUILTINS
+    if not isinstance(func, ast.Attribute):
+        return False
+    if func.attr in _DYNAMIC_METHODS:
+        return True
+    if func.attr in _DYNAMIC_BUILTINS:
+        base = func.value
+        if isinstance(base, ast.Name) and base.id == "__builtins__":
+            return True
+        return any(p == "builtins" for p in paths_of(base, report))
+    return False
+
+
 def _find_hazards(module, report):
     for node in ast.walk(module):
         targets = []
@@ -137,7 +155,7 @@ def _find_hazards(module, report):
                 if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and arg.value.startswith("q1course."):
                     if name in ("patch", "object", "setattr"):
                         report.monkeypatches.append(f"line {node.lineno}: patches {arg.value}")
-            if name in _DYNAMIC_CALLS:
+            if _is_dynamic_call(func, report):
                 report.dynamic.append(f"line {node.lineno}: calls {name}()")
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             modules = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
