@@ -289,7 +289,7 @@ def recommended_kp(fx, delay, min_phase_margin_deg=60.0, camera_hz=None, pade_or
 
     Phase margin falls as the gain rises, so the largest gain with enough margin gives the
     fastest response that is still well damped. For this delay-dominated loop 60 degrees (the
-    default) gives about 6 % overshoot; the textbook minimum of 45 degrees gives about 27 %.
+    default) gives about 5 % overshoot; the textbook minimum of 45 degrees gives about 27 %.
 
     Parameters
     ----------
@@ -379,7 +379,7 @@ def _wrap(angle):
 
 
 def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA, camera_hz=30.0,
-                     delay=0.0, duration=3.0, stop_distance=0.0, ball_radius=0.05):
+                     delay=0.0, duration=3.0, stop_distance=0.0, ball_radius=0.04):
     """Run a controller against an ideal camera and a unicycle robot (numpy only, no MuJoCo).
 
     The robot starts at rest at the origin; the target sits at ``bearing0`` and ``distance0``.
@@ -410,7 +410,8 @@ def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA,
     stop_distance : float
         End the run when the distance falls to this (metres), >= 0.
     ball_radius : float
-        Target radius in metres, for the blob area ``pi * (fx * r / d)**2`` pixels.
+        Target radius in metres, for the blob area ``pi * (fx * r / d)**2`` pixels; default the
+        course's ball (``sim.BALL_RADIUS``, not imported here: sim loads MuJoCo).
 
     Returns
     -------
