@@ -483,8 +483,8 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
             pending.append((round((k + latency_frames) * per_frame), command))
             t3 = clock()
             pose, ball = world.robot_pose(), world.ball_position()
-            values = (world.time, pose.x, pose.y, pose.yaw, ball[0], ball[1],
-                      math.hypot(ball[0] - pose.x, ball[1] - pose.y), world.ball_bearing(),
+            distance = math.hypot(ball[0] - pose.x, ball[1] - pose.y)
+            values = (world.time, pose.x, pose.y, pose.yaw, ball[0], ball[1], distance, world.ball_bearing(),
                       math.nan if target is None else float(target.x),
                       math.nan if target is None else float(target.y),
                       float(getattr(target, "area", math.nan)) if target is not None else math.nan,
@@ -516,7 +516,7 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
             stages["physics"] += t6 - t5
             if bar is not None:
                 bar.update(1)
-            if stop_when_reached and values[6] <= TOUCH_DISTANCE:
+            if stop_when_reached and distance <= TOUCH_DISTANCE:
                 last = k + 1
                 break
     finally:

@@ -1,6 +1,5 @@
 <!-- The course's arena: a 5 x 5 m floor with low walls, the Q1 robot, the red ball and the props
-     the image assets use (distractors and an occluder), parked under the floor until placed.
-     Shadows are off: with software rendering they cost ~15x the frame time. -->
+     the image assets use (distractors and an occluder), parked under the floor until placed. -->
 <mujoco model="q1_arena">
   <compiler angle="degree"/>
   <option timestep="0.002" integrator="implicitfast"/>
@@ -8,7 +7,6 @@
     <!-- No shadows and no anti-aliasing: in software rendering they cost ~15x and ~2x the frame time. -->
     <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0.05 0.05 0.05"/>
-    <global offwidth="640" offheight="480"/>
     <!-- Clip planes as fractions of the extent (~10 m): 1 cm near, so the ball stays visible up to the bumper. -->
     <map znear="0.001" zfar="2"/>
   </visual>
