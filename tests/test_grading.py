@@ -270,6 +270,38 @@ def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sour
     assert static.uses_of("red_mask", FORBIDDEN, _report(*sources))
 
 
+@pytest.mark.parametrize("name, forbidden, sources", [
+    # a name the grader cannot read: any computed lookup in q1course counts
+    ("max_stable_kp", "q1course.analysis.max_stable_kp",
+     ["from q1course import analysis as A", "def max_stable_kp(fx, delay):\n    return getattr(A, 'max_stable' + '_kp')(fx, delay)"]),
+    ("choose_kp", "q1course.analysis.recommended_kp",
+     ["from q1course import analysis as A", "def choose_kp(fx, delay):\n    return A.__dict__['recommended_kp'](fx, delay)"]),
+    ("red_mask", "q1course.vision.hsv_mask",
+     ["from q1course import vision as v", "def red_mask(bgr):\n    return vars(v)['hsv_mask'](bgr)"]),
+    ("heading_margins", "q1course.analysis.margins",
+     ["import sys\nimport q1course.analysis", "def heading_margins(kp, fx, delay):\n"
+      "    return sys.modules['q1course.analysis'].margins(kp, fx, delay)"]),
+    ("heading_margins", "q1course.analysis.margins",
+     ["import sys, q1course.analysis\nA = sys.modules['q1course.analysis']",
+      "def heading_margins(kp, fx, delay):\n    return A.margins(kp, fx, delay)"]),
+    ("heading_margins", "q1course.analysis.margins",
+     ["import sys", "def heading_margins(kp, fx, delay):\n    m = sys.modules.get('q1course.analysis')\n"
+      "    return m.margins(kp, fx, delay)"]),
+    ("heading_margins", "q1course.analysis.margins",
+     ["import sys", "def heading_margins(kp, fx, delay):\n    return sys.modules['q1course.' + 'analysis'].margins(kp)"]),
+    ("heading_margins", "q1course.analysis.margins",  # an alias by assignment
+     ["from q1course import analysis", "a = analysis", "def heading_margins(kp, fx, delay):\n    return a.margins(kp, fx, delay)"]),
+    # the primitive a task forbids, looked up by a computed name
+    ("bgr_to_hsv", "cv2.cvtColor",
+     ["import cv2\nimport numpy as np", "def bgr_to_hsv(b, g, r):\n"
+      "    return getattr(cv2, 'cvt' + 'Color')(np.uint8([[[b, g, r]]]), cv2.COLOR_BGR2HSV)[0, 0]"]),
+    ("bgr_to_hsv", "cv2.cvtColor",
+     ["import cv2", "def bgr_to_hsv(b, g, r):\n    return vars(cv2)['cvtColor']"]),
+])
+def test_computed_lookups_of_the_reference_are_flagged(name, forbidden, sources):
+    assert static.uses_of(name, (forbidden,), _report(*sources))
+
+
 @pytest.mark.parametrize("name, sources", [
     ("red_mask", ["import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n"
                   "    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
@@ -286,6 +318,10 @@ def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sour
     ("red_mask", ["import re\nPATTERN = re.compile('red')", "import numpy as np\ndef red_mask(bgr):\n"
                   "    expr = np.polynomial.Polynomial([1, 2])\n    model = object()\n"
                   "    return re.compile('x').sub('', 'y') and bgr[..., 0]"]),
+    # a computed lookup in a module the task does not forbid, and a q1course constant indexed
+    ("red_mask", ["import numpy as np\nfrom q1course import vision", "def red_mask(bgr):\n"
+                  "    lo = vision.RED.lower if hasattr(vision.RED, 'lower') else None\n"
+                  "    return getattr(np, 'zeros' + '')(bgr.shape[:2], np.uint8)"]),
     ("red_mask", ["class Model:\n    def eval(self):\n        return self\n    def exec(self):\n        return self",
                   "Model().eval().exec()", "def red_mask(bgr):\n    return bgr"]),
 ])

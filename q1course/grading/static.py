@@ -81,26 +81,57 @@ def analyse(notebook):
                     else:
                         report.bindings.setdefault(alias.asname or alias.name, set()).add(
                             f"{node.module}.{alias.name}")
+    for _ in range(3):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
+        for _, module in report.tree:
+            for statement in module.body:
+                if isinstance(statement, ast.Assign):
+                    paths = paths_of(statement.value, report)
+                    for target in statement.targets:
+                        if isinstance(target, ast.Name) and paths:
+                            report.bindings.setdefault(target.id, set()).update(paths)
     for _, module in report.tree:
         _find_hazards(module, report)
     return report
 
 
 def paths_of(expr, report):
-    """Dotted import paths an expression may refer to (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``)."""
+    """Dotted import paths an expression may refer to (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``).
+
+    A name the grader cannot read statically becomes ``*``: ``getattr(v, "hsv" + "_mask")`` is
+    ``q1course.vision.*``. ``m.__dict__["x"]`` and ``vars(m)["x"]`` are ``m.x`` too (and stay
+    ``m.__dict__[]``), ``sys.modules["q1course.vision"]`` is ``q1course.vision``.
+    """
     if isinstance(expr, ast.Name):
         return set(report.bindings.get(expr.id, ()))
     if isinstance(expr, ast.Attribute):
         return {f"{base}.{expr.attr}" for base in paths_of(expr.value, report)}
     if isinstance(expr, ast.Subscript):
-        return {f"{base}[]" for base in paths_of(expr.value, report)}
+        key = _constant_string(expr.slice)
+        found = set()
+        for base in paths_of(expr.value, report):
+            if base == "sys.modules":  # the module itself, and a mark that it came from sys.modules
+                found |= {key, f"sys.modules[{key}]"} if key is not None else {"sys.modules[]"}
+                continue
+            found.add(f"{base}[]")
+            if base.endswith(".__dict__"):
+                found.add(f"{base[:-len('.__dict__')]}.{key if key is not None else '*'}")
+        return found
     if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Name) and expr.func.id in ("getattr", "vars"):
         bases = paths_of(expr.args[0], report) if expr.args else set()
         if expr.func.id == "vars":
             return {f"{base}.__dict__" for base in bases}
-        if len(expr.args) > 1 and isinstance(expr.args[1], ast.Constant) and isinstance(expr.args[1].value, str):
-            return {f"{base}.{expr.args[1].value}" for base in bases}
+        if len(expr.args) > 1:
+            name = _constant_string(expr.args[1])
+            return {f"{base}.{name if name is not None else '*'}" for base in bases}
+    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Attribute) and expr.func.attr == "get" and expr.args:
+        if "sys.modules" in paths_of(expr.func.value, report):
+            key = _constant_string(expr.args[0])
+            return {key, f"sys.modules[{key}]"} if key is not None else {"sys.modules[]"}
     return set()
+
+
+def _constant_string(node):
+    return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
 
 
 def _is_ours(path):
@@ -221,6 +252,9 @@ def uses_of(name, forbidden, report):
     forbidden : iterable of str
         Dotted paths such as ``"q1course.vision.hsv_mask"`` or ``"cv2.cvtColor"``. A q1course path
         also matches the same attribute reached through any q1course module (re-exports).
+        A lookup the grader cannot read (``getattr`` with a computed name, ``__dict__``,
+        ``vars()``, ``sys.modules[...]``) counts as a use when it is into q1course or into the
+        module of a forbidden path (``cv2`` for ``cv2.cvtColor``).
     report : Report
     """
     forbidden = set(forbidden)
@@ -229,14 +263,27 @@ def uses_of(name, forbidden, report):
                     if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)}
     found = set()
 
+    # Modules whose contents a computed lookup might reach: the forbidden paths' own modules
+    # (``cv2`` for ``cv2.cvtColor``); any q1course module counts anyway.
+    modules = {path.rsplit(".", 1)[0] for path in forbidden}
+
+    def opaque(path):
+        """``path`` goes through a lookup the grader cannot follow (a computed name or a __dict__)."""
+        return ".*" in path or ".__dict__" in path or path == "sys.modules[]"
+
     def hit(path):
         if path in forbidden:
             return True
-        return _is_ours(path) and path.rsplit(".", 1)[-1] in ours
+        if path.startswith("sys.modules[") and path.endswith("]"):  # a module looked up by name
+            key = path[len("sys.modules["):-1]
+            return key == "" or key in modules or _is_ours(key)
+        if _is_ours(path) and (path.rsplit(".", 1)[-1] in ours or opaque(path)):
+            return True
+        return opaque(path) and any(path.startswith(module + ".") for module in modules)
 
     for statement in _closure(name, report):
         for node in ast.walk(statement):
-            if isinstance(node, (ast.Name, ast.Attribute, ast.Call)):
+            if isinstance(node, (ast.Name, ast.Attribute, ast.Call, ast.Subscript)):
                 found.update(p for p in paths_of(node, report) if hit(p))
             if isinstance(node, ast.Name) and node.id not in user_defined and node.id in ours:
                 if any(_is_ours(module) for module in report.star_imports):
