@@ -497,3 +497,61 @@ def test_every_numeric_check_rejects_nan(nan_of):
             assert task.check(target({"x": case.expected.x, "y": case.expected.y, "area": case.expected.area}),
                               case) is None
         assert task.check(make(case.expected), case) is not None, task_id
+
+
+# -- small things the review found ----------------------------------------------------------
+def test_a_worker_group_already_gone_when_killed_does_not_abort_the_batch(tmp_path, monkeypatch):
+    import subprocess
+
+    class Overrunning:  # a worker past its limit whose process group is gone by the time it is killed
+        pid, returncode, calls = 999_999, -9, 0
+
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def communicate(self, timeout=None):
+            Overrunning.calls += 1
+            if Overrunning.calls == 1:
+                raise subprocess.TimeoutExpired("worker", timeout)
+            return b"", b""
+
+    def gone(pgid, signum):
+        raise ProcessLookupError(pgid)
+
+    monkeypatch.setattr(batch.subprocess, "Popen", Overrunning)
+    monkeypatch.setattr(batch.os, "killpg", gone)
+    result = batch._run_worker(tmp_path / "x.ipynb", "01_hsv_segmentation",
+                               {"timeout": 1.0, "cell_timeout": 1.0, "call_timeout": 1.0})
+    assert all("time limit of 1 s" in task["reason"] for task in result["tasks"].values())
+
+
+def test_the_gradebook_is_readable_by_others_and_keeps_its_mode(tmp_path):
+    out = tmp_path / "gradebook.csv"
+    batch.write_gradebook(out, {"ann": {"student": "ann", "total": "2"}}, [])
+    assert out.stat().st_mode & 0o777 == 0o644
+    out.chmod(0o640)
+    batch.write_gradebook(out, {"bob": {"student": "bob", "total": "1"}}, [])
+    assert out.stat().st_mode & 0o777 == 0o640
+
+
+def test_a_self_check_returns_nothing_whatever_the_student_function_does(capsys):
+    from q1course.grading import selfcheck
+
+    def not_written(*args):
+        raise NotImplementedError
+
+    def broken(*args):
+        raise ValueError("boom")
+
+    for function in (not_written, broken, lambda *args: 1, lambda *args: 2):
+        assert selfcheck._run("title", "given", function, (), [("one", lambda v: v == 1)]) is None
+    printed = capsys.readouterr().out
+    assert printed.count("✓ passes the self-check") == 1 and printed.count("✗") == 3
+
+
+def test_the_cases_summary_counts_and_shows_only_the_first_failure():
+    from q1course.grading.tasks import summary
+
+    assert summary(3, 3, []) == ""
+    assert summary(1, 3, ["case 2 (a): x", "case 3 (b): y"], noun="starts") == \
+        "1 of 3 starts right; first wrong: case 2 (a): x (and 1 more)"

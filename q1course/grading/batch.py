@@ -67,6 +67,14 @@ def discover(root):
     return students, unplaced
 
 
+def _kill_group(pgid):
+    """SIGKILL process group ``pgid``; a group that is already gone is no error."""
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 def _run_worker(notebook, lesson, limits):
     """Grade one notebook in a child process group; never raises."""
     started = time.monotonic()
@@ -85,14 +93,13 @@ def _run_worker(notebook, lesson, limits):
             else:
                 failure = None
         except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
+            _kill_group(process.pid)
             process.communicate()
             failure = f"the notebook ran past its time limit of {limits['timeout']:g} s"
-        if process.poll() is not None:
-            try:
-                os.killpg(process.pid, signal.SIGKILL)  # the kernel, should the worker have left it behind
-            except ProcessLookupError:
-                pass
+        # Anything the worker left behind in its own process group. Not the kernel: jupyter_client
+        # starts it in a session of its own; the worker shuts it down, and a kernel whose worker
+        # was killed exits by itself (ipykernel polls for its parent, JPY_PARENT_PID).
+        _kill_group(process.pid)
         if failure is None:
             try:
                 return json.loads(result_path.read_text())
@@ -132,6 +139,8 @@ def write_gradebook(path, rows, task_columns):
                 writer.writerow(rows[student])
             handle.flush()
             os.fsync(handle.fileno())
+        # mkstemp makes the file private (0600); a gradebook keeps its mode, a new one is 0644.
+        os.chmod(temporary, path.stat().st_mode & 0o777 if path.exists() else 0o644)
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)

@@ -53,5 +53,5 @@ def point_problem(value, expected, tolerance, what="(x, y)"):
     if any(n is None for n in numbers):
         return f"{what} must hold finite numbers"
     if not all(close(n, e, abs_tol=tolerance) for n, e in zip(numbers, expected)):
-        return f"off by more than {tolerance} in at least one coordinate"
+        return f"off by more than {tolerance:g} px in at least one coordinate"
     return None

@@ -25,7 +25,7 @@ _TIMEOUT = "Q1GradeTimeout"
 _PRELUDE = Path(prelude.__file__).read_text()
 _NO_EXIT = ("def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
             "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit")
-MAX_CELL_OUTPUT = 1_000_000  # bytes a student cell may print before the rest is dropped
+MAX_CELL_OUTPUT_CHARS = 1_000_000  # characters a student cell may print before the rest is dropped
 
 
 class _Client(NotebookClient):
@@ -37,7 +37,7 @@ class _Client(NotebookClient):
         if prelude.MIME in data:  # the grader's own result always gets through
             return super().output(outs, msg, display_id, cell_index)
         self.cell_bytes += len(str(content.get("text", ""))) + sum(len(str(v)) for v in data.values())
-        if self.cell_bytes > MAX_CELL_OUTPUT:
+        if self.cell_bytes > MAX_CELL_OUTPUT_CHARS:
             self.flooded = True
             return None
         return super().output(outs, msg, display_id, cell_index)
@@ -179,7 +179,7 @@ class Session:
                     return index
                 self.notes.append(f"cell {index + 1} ran past {self.cell_timeout:g} s and was interrupted")
             elif status == "flooded":
-                self.notes.append(f"cell {index + 1} printed more than {MAX_CELL_OUTPUT // 1000} kB; the rest was dropped")
+                self.notes.append(f"cell {index + 1} printed more than {MAX_CELL_OUTPUT_CHARS:,} characters; the rest was dropped")
         return None
 
     def call(self, name, args, timeout=None, instantiate=False):
@@ -211,7 +211,7 @@ class Session:
                 self._restart()
             return "timeout", f"took longer than {timeout:g} s"
         if status == "flooded":
-            return "error", f"printed more than {MAX_CELL_OUTPUT // 1000} kB while being called"
+            return "error", f"printed more than {MAX_CELL_OUTPUT_CHARS:,} characters while being called"
         return _result(cell)
 
     def fingerprint(self):

@@ -14,7 +14,7 @@ from q1course.controller import Twist
 
 from .checks import close, number
 from .stopping import judge
-from .tasks import Case, Outcome, Task, describe, load_cases
+from .tasks import Case, Outcome, Task, describe, load_cases, summary
 
 LESSON = "04_closed_loop_sim"
 INSTANCE = "__q1grade_instance__"
@@ -98,11 +98,7 @@ def _run_episodes(task, caller):
             passed += 1
         else:
             failures.append(f"case {number_} ({case.label}): {problem}")
-    reason = ""
-    if failures:
-        more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
-        reason = f"{passed} of {len(cases)} starts right; first wrong: {failures[0]}{more}"
-    return Outcome(passed, len(cases), reason)
+    return Outcome(passed, len(cases), summary(passed, len(cases), failures, noun="starts"))
 
 
 TASKS = (

@@ -20,7 +20,7 @@ import traceback
 import zlib
 
 MIME = "text/x-q1course-result"
-MAX_RESULT_BYTES = 8_000_000  # a 640x480x3 image is 0.9 MB raw; anything bigger is a mistake
+MAX_RESULT_CHARS = 8_000_000  # of JSON text; a 640x480x3 image is 0.9 MB raw (less, compressed, in base64)
 
 
 def encode(value, _depth=0):
@@ -97,8 +97,8 @@ def _publish(payload):
     from IPython.display import publish_display_data
 
     text = json.dumps(payload, allow_nan=False)
-    if len(text) > MAX_RESULT_BYTES:
-        text = json.dumps({"status": "error", "reason": f"result too large ({len(text)} bytes)"})
+    if len(text) > MAX_RESULT_CHARS:
+        text = json.dumps({"status": "error", "reason": f"result too large ({len(text):,} characters of JSON)"})
     publish_display_data({MIME: text})
 
 

@@ -39,16 +39,19 @@ def _describe(value):
 
 
 def _run(title, given, function, args, checks):
-    """Call ``function(*args)``, print the report, return True if every check held."""
+    """Call ``function(*args)`` and print the report: given, returned, each expectation, a verdict.
+
+    Returns nothing, like the public checks: the printout is the result.
+    """
     print(f"{title}\n  given:    {given}")
     try:
         value = function(*args)
     except NotImplementedError:
         print("  returned: nothing yet - the function raises NotImplementedError (write it above)\n  ✗ not done")
-        return False
+        return
     except Exception as error:  # report it, whatever it is: this is the student's own check
         print(f"  returned: raised {type(error).__name__}: {error}\n  ✗ fix the error first")
-        return False
+        return
     print(f"  returned: {_describe(value)}")
     ok = True
     for expectation, test in checks:

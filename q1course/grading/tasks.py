@@ -91,11 +91,15 @@ def run_cases(task, caller):
         failures.append(f"case {number} ({case.label}): {problem}")
         if status in ("timeout", "died"):
             break
-    reason = ""
-    if failures:
-        more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
-        reason = f"{passed} of {len(cases)} cases right; first wrong: {failures[0]}{more}"
-    return Outcome(passed, len(cases), reason)
+    return Outcome(passed, len(cases), summary(passed, len(cases), failures))
+
+
+def summary(passed, total, failures, noun="cases"):
+    """``"N of M cases right; first wrong: ... (and K more)"``, or ``""`` when nothing failed."""
+    if not failures:
+        return ""
+    more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
+    return f"{passed} of {total} {noun} right; first wrong: {failures[0]}{more}"
 
 
 def load_cases(lesson):
