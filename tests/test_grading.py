@@ -555,3 +555,27 @@ def test_the_cases_summary_counts_and_shows_only_the_first_failure():
     assert summary(3, 3, []) == ""
     assert summary(1, 3, ["case 2 (a): x", "case 3 (b): y"], noun="starts") == \
         "1 of 3 starts right; first wrong: case 2 (a): x (and 1 more)"
+
+
+# -- the instructor's own cases -------------------------------------------------------------
+def test_grading_reads_the_instructors_cases_given_with_cases_dir(tmp_path):
+    """The shipped cases are public: ``--cases DIR`` grades with the instructor's own files."""
+    from q1course.grading.tasks import case_file
+
+    private = tmp_path / "private"
+    private.mkdir()
+    data = json.loads(case_file("02_centroid").read_text())
+    data["bearings"] = data["bearings"][:2]  # two cases only, so the feedback shows which file was read
+    (private / "02_centroid.json").write_text(json.dumps(data))
+    student = tmp_path / "submissions" / "pat"
+    student.mkdir(parents=True)
+    (student / "02_centroid.ipynb").write_text(
+        (FIXTURES / "submissions" / "partial" / "02_centroid.ipynb").read_text())
+    out = tmp_path / "gradebook.csv"
+    assert batch.main([str(tmp_path / "submissions"), "--out", str(out), "--cases", str(private), *LIMITS]) == 0
+    text = (tmp_path / "gradebook_feedback" / "pat.txt").read_text()
+    line = next(line for line in text.splitlines() if line.startswith("02.pixel_to_bearing"))
+    assert "0 of 2 cases right" in line, text
+    assert float(_gradebook(out)["pat"]["02.moments_centroid"]) == 2, text
+    with pytest.raises(SystemExit):  # a folder without the lesson's file is refused before grading
+        batch.main([str(tmp_path / "submissions"), "--out", str(out), "--regrade", "--cases", str(tmp_path)])

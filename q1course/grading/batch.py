@@ -23,7 +23,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
-from .tasks import LESSONS, tasks_of
+from .tasks import LESSONS, case_file, tasks_of
 
 
 def lesson_of(path):
@@ -83,6 +83,8 @@ def _run_worker(notebook, lesson, limits):
         command = [sys.executable, "-m", "q1course.grading.worker", str(notebook), lesson, str(result_path),
                    "--timeout", str(limits["timeout"]), "--cell-timeout", str(limits["cell_timeout"]),
                    "--call-timeout", str(limits["call_timeout"])]
+        if limits.get("cases"):
+            command += ["--cases", str(limits["cases"])]
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                    start_new_session=True)
         try:
@@ -184,6 +186,8 @@ def _parser():
     parser.add_argument("--lessons", default=None,
                         help="comma-separated exercises to grade, e.g. 01,02 (default: those submitted)")
     parser.add_argument("--regrade", action="store_true", help="grade again students already in the gradebook")
+    parser.add_argument("--cases", default=None, metavar="DIR",
+                        help="folder of your own hidden cases NN_*.json (default: the shipped, public ones)")
     return parser
 
 
@@ -213,6 +217,12 @@ def main(argv=None):
         lessons = _choose_lessons(args.lessons, students)
     except ValueError as error:
         parser.error(str(error))
+    cases = None
+    if args.cases is not None:
+        cases = Path(args.cases).resolve()
+        missing = [case_file(lesson, cases).name for lesson in lessons if not case_file(lesson, cases).is_file()]
+        if missing:
+            parser.error(f"--cases: {cases} must hold the case file of each exercise graded; missing {', '.join(missing)}")
     out = Path(args.out)
     feedback_dir = Path(args.feedback) if args.feedback else out.with_name(out.stem + "_feedback")
     feedback_dir.mkdir(parents=True, exist_ok=True)
@@ -222,7 +232,8 @@ def main(argv=None):
     todo = {s: found for s, found in students.items() if s not in rows}
     for path in unplaced:
         print(f"q1course grade: skipped {path}: not an exercise notebook 01-04 (or a second copy)", file=sys.stderr)
-    limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout, "call_timeout": args.call_timeout}
+    limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout, "call_timeout": args.call_timeout,
+              "cases": cases}
     jobs = [(s, lesson, found[lesson]) for s, found in todo.items() for lesson in lessons if lesson in found]
     results = {s: {} for s in todo}
     lock = threading.Lock()

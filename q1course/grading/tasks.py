@@ -10,6 +10,7 @@ import importlib
 import json
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 from typing import Callable
 
 LESSONS = {
@@ -102,10 +103,34 @@ def summary(passed, total, failures, noun="cases"):
     return f"{passed} of {total} {noun} right; first wrong: {failures[0]}{more}"
 
 
+_CASES_DIR = None
+"""Folder of the instructor's own case files (``q1course grade --cases DIR``); None: the shipped ones."""
+
+
+def use_cases(folder):
+    """Read hidden cases from ``folder`` (``NN_*.json`` like the shipped ones) instead of the package's.
+
+    Call it before any task's cases are built (the worker does, once, in its own process).
+    """
+    global _CASES_DIR
+    _CASES_DIR = None if folder is None else Path(folder)
+
+
+def case_file(lesson, folder=None):
+    """Where the cases of ``lesson`` are read from: ``folder``, else ``--cases``, else the package."""
+    folder = folder if folder is not None else _CASES_DIR
+    if folder is not None:
+        return Path(folder) / f"{lesson}.json"
+    return resources.files("q1course.grading").joinpath("cases", f"{lesson}.json")
+
+
 def load_cases(lesson):
-    """The hidden case data of ``lesson`` (package data, read in the grader's process only)."""
-    text = resources.files("q1course.grading").joinpath("cases", f"{lesson}.json").read_text()
-    return json.loads(text)
+    """The hidden case data of ``lesson``, read in the grader's process only.
+
+    The shipped files (package data) are public, like the rest of the course; instructors who
+    want cases their students cannot have seen keep their own files and grade with ``--cases DIR``.
+    """
+    return json.loads(case_file(lesson).read_text())
 
 
 def tasks_of(lesson):

@@ -1,7 +1,7 @@
 """Grade one submitted notebook (runs in its own process, so a crash costs one notebook only).
 
 ``python -m q1course.grading.worker NOTEBOOK LESSON RESULT.json --timeout S --cell-timeout S
---call-timeout S`` writes ``{"tasks": {id: {"points", "max", "reason"}}, "notes": [...],
+--call-timeout S [--cases DIR]`` writes ``{"tasks": {id: {"points", "max", "reason"}}, "notes": [...],
 "seconds": s}`` to RESULT.json.
 """
 
@@ -14,7 +14,7 @@ import time
 import nbformat
 
 from . import prelude, static
-from .tasks import Outcome, tasks_of
+from .tasks import Outcome, tasks_of, use_cases
 
 
 def _zero(tasks, reason):
@@ -116,7 +116,9 @@ def main(argv=None):
     parser.add_argument("--timeout", type=float, default=300.0)
     parser.add_argument("--cell-timeout", type=float, default=60.0)
     parser.add_argument("--call-timeout", type=float, default=10.0)
+    parser.add_argument("--cases", default=None, help="folder of the instructor's case files")
     args = parser.parse_args(argv)
+    use_cases(args.cases)  # a command-line argument, not an environment variable the kernel would inherit
     result = grade_notebook(args.notebook, args.lesson, args.timeout, args.cell_timeout, args.call_timeout)
     with open(args.result, "w", encoding="utf-8") as handle:
         json.dump(result, handle)
