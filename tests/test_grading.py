@@ -579,3 +579,28 @@ def test_grading_reads_the_instructors_cases_given_with_cases_dir(tmp_path):
     assert float(_gradebook(out)["pat"]["02.moments_centroid"]) == 2, text
     with pytest.raises(SystemExit):  # a folder without the lesson's file is refused before grading
         batch.main([str(tmp_path / "submissions"), "--out", str(out), "--regrade", "--cases", str(tmp_path)])
+
+
+def test_a_later_run_grades_the_lessons_a_student_adds_and_keeps_the_rest(tmp_path, monkeypatch):
+    """Week 1 grades exercise 01; in week 2 ann hands in 02: only that is graded, 01 stays."""
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0))
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    (submissions / "ann" / "02_centroid.ipynb").write_text("{}")
+    graded_again = []
+
+    def working(notebook, lesson, limits):
+        graded_again.append((notebook.parent.name, lesson))
+        return _fake_result(lesson, 1.0)
+
+    monkeypatch.setattr(batch, "_run_worker", working)
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    rows = _gradebook(out)
+    assert graded_again == [("ann", "02_centroid")]
+    assert rows["ann"]["01.red_mask"] == "2" and rows["ann"]["02.detect"] == "1"
+    assert rows["ann"]["total"] == "10"  # 3 x 2 kept + 4 x 1 new
+    assert rows["bob"]["total"] == "6" and rows["bob"]["02.detect"] == ""  # not submitted: not graded yet
+    feedback = (tmp_path / "gradebook_feedback" / "ann.txt").read_text()
+    assert "== 01_hsv_segmentation ==" in feedback and "== 02_centroid ==" in feedback
+    assert feedback.count("TOTAL") == 1 and "TOTAL 10 / 17" in feedback

@@ -6,7 +6,8 @@ their ``q1course.exercise`` metadata or their file name ``NN_...``) or a single 
 group, killed if it overruns, so one bad notebook costs its own tasks and the batch goes on.
 
 The gradebook is rewritten atomically (temporary file, then ``os.replace``) after each
-student, and a re-run keeps the students it already holds, so a crash loses nothing written.
+student, and a re-run keeps the grades it already holds and grades only the (student, exercise)
+pairs it has none for, so a crash loses nothing written and a later exercise adds its columns.
 """
 
 import argparse
@@ -153,24 +154,54 @@ def _points(value):
     return f"{value:g}"
 
 
-def student_row(student, results, lessons):
-    """A gradebook row and a feedback text from the workers' results for one student."""
-    row, lines, total, possible = {"student": student}, [], 0.0, 0
+def student_row(student, results, lessons, kept=None, kept_feedback=""):
+    """A gradebook row and a feedback text from the workers' results for one student.
+
+    A task of a lesson not submitted gets an empty cell (it counts 0 in the total), so a later
+    run grades it once it is submitted. ``kept`` is the student's row from an earlier run: its
+    cells of other lessons stay, ``kept_feedback`` (that run's text) keeps their sections, and
+    the total is summed again over the whole row.
+    """
+    row, lines = {"student": student}, []
+    kept_lessons = set()
+    if kept:
+        kept_lessons = {lesson for lesson in LESSONS if lesson not in lessons
+                        and any(kept.get(task.id) not in (None, "") for task in tasks_of(lesson))}
+        row.update({task.id: kept[task.id] for lesson in kept_lessons for task in tasks_of(lesson)
+                    if task.id in kept})
+        lines += [line for section, line in _sections(kept_feedback) if section in kept_lessons]
     for lesson in sorted(lessons):
         result = results.get(lesson)
         lines.append(f"== {lesson} ==")
         for task in tasks_of(lesson):
             graded = result["tasks"][task.id] if result else {"points": 0, "reason": "not submitted"}
-            row[task.id] = _points(graded["points"])
-            total += graded["points"]
-            possible += task.points
+            row[task.id] = _points(graded["points"]) if result else ""
             reason = graded["reason"] or "all cases right"
             lines.append(f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}")
         for note in (result or {}).get("notes", []):
             lines.append(f"  note: {note}")
+    total = sum(float(row[task.id]) for lesson in LESSONS for task in tasks_of(lesson) if row.get(task.id))
+    possible = sum(task.points for lesson in set(lessons) | kept_lessons for task in tasks_of(lesson))
     row["total"] = _points(round(total, 2))
     lines.append(f"TOTAL {_points(round(total, 2))} / {possible}")
     return row, "\n".join(lines) + "\n"
+
+
+def _sections(feedback):
+    """``(lesson, line)`` for each line of a feedback text under its ``== lesson ==`` header."""
+    lesson = None
+    for line in feedback.splitlines():
+        if line.startswith("== ") and line.endswith(" =="):
+            lesson = line[3:-3]
+        elif line.startswith("TOTAL "):
+            continue
+        if lesson is not None:
+            yield lesson, line
+
+
+def graded_lessons(row):
+    """Lessons whose every task has a grade in a gradebook ``row`` (empty cells: not graded yet)."""
+    return {lesson for lesson in LESSONS if all(row.get(task.id) not in (None, "") for task in tasks_of(lesson))}
 
 
 def _parser():
@@ -229,26 +260,36 @@ def main(argv=None):
     rows, old_columns = ({}, []) if args.regrade else read_gradebook(out)
     known = columns(LESSONS)
     task_columns = [c for c in known if c in set(columns(lessons)) | set(old_columns)]
-    todo = {s: found for s, found in students.items() if s not in rows}
+    # Resume per student and lesson: what an earlier run graded stays, the rest is graded now.
+    todo, wanted = {}, {}  # student -> {lesson: notebook} to grade now; -> lessons their row gets now
+    for s, found in students.items():
+        missing = [lesson for lesson in lessons if lesson not in graded_lessons(rows.get(s, {}))
+                   and (lesson in found or s not in rows)]
+        if missing:
+            todo[s] = {lesson: found[lesson] for lesson in missing if lesson in found}
+            wanted[s] = missing
     for path in unplaced:
         print(f"q1course grade: skipped {path}: not an exercise notebook 01-04 (or a second copy)", file=sys.stderr)
     limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout, "call_timeout": args.call_timeout,
               "cases": cases}
-    jobs = [(s, lesson, found[lesson]) for s, found in todo.items() for lesson in lessons if lesson in found]
+    jobs = [(s, lesson, path) for s, found in todo.items() for lesson, path in found.items()]
+    kept = {s: rows.get(s) for s in todo}
     results = {s: {} for s in todo}
     lock = threading.Lock()
     started = time.monotonic()
 
     def finish(student):
-        row, text = student_row(student, results[student], lessons)
-        (feedback_dir / f"{student}.txt").write_text(text, encoding="utf-8")
+        feedback = feedback_dir / f"{student}.txt"
+        old = feedback.read_text(encoding="utf-8") if kept[student] and feedback.exists() else ""
+        row, text = student_row(student, results[student], wanted[student], kept[student], old)
+        feedback.write_text(text, encoding="utf-8")
         rows[student] = row
         write_gradebook(out, rows, task_columns)
 
     from tqdm import tqdm
 
     for student, found in todo.items():  # students with nothing to grade still get a row
-        if not any(lesson in found for lesson in lessons):
+        if not found:
             finish(student)
     pending = {s: sum(1 for j in jobs if j[0] == s) for s in todo}
     with ThreadPoolExecutor(max_workers=args.jobs) as pool, \
@@ -264,5 +305,5 @@ def main(argv=None):
             bar.update(1)
     seconds = time.monotonic() - started
     print(f"graded {len(jobs)} notebooks of {len(todo)} students in {seconds:.1f} s "
-          f"({len(rows) - len(todo)} kept from {out}); gradebook: {out}, feedback: {feedback_dir}/")
+          f"(grades already in {out} kept); gradebook: {out}, feedback: {feedback_dir}/")
     return 0
