@@ -42,6 +42,7 @@ import cv2
 import numpy as np
 
 from q1course import sim, vision
+from q1course._checks import real_number
 from q1course.controller import Twist, article_controller
 
 TOUCH_DISTANCE = 0.13
@@ -57,21 +58,11 @@ _PER_TICK = ("time", "robot_x", "robot_y", "robot_yaw", "ball_x", "ball_y", "dis
 
 # --- differential-drive kinematics -----------------------------------------------------------
 def _finite(name, value):
-    if isinstance(value, bool) or not hasattr(value, "__float__"):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
+    return real_number(name, value)
 
 
 def _positive(name, value, allow_inf=False):
-    if isinstance(value, bool) or not hasattr(value, "__float__"):
-        raise TypeError(f"{name} must be a number > 0, got {value!r}")
-    value = float(value)
-    if not (value > 0) or (math.isinf(value) and not allow_inf):
-        raise ValueError(f"{name} must be a {'' if allow_inf else 'finite '}number > 0, got {value!r}")
-    return value
+    return real_number(name, value, minimum=0, strict=True, allow_inf=allow_inf)
 
 
 def wheel_speeds(twist, wheel_radius, track_width, max_wheel_speed=math.inf):
