@@ -7,7 +7,7 @@ INSTALLED := $(VENV)/.installed
 LAB_ARGS ?= $(if $(filter 0,$(shell id -u)),--allow-root)
 NBVAL := --nbval --nbval-current-env --nbval-cell-timeout=900 --nbval-sanitize-with tests/nbval_sanitize.cfg
 
-.PHONY: lab test unit notebooks doctor gl-libs exercises bench clean
+.PHONY: lab test unit notebooks doctor system-libs exercises bench clean
 
 $(INSTALLED): environment.txt pyproject.toml
 	@# Debian's python3 comes without venv's pip bootstrap (package python3-venv): install it, try again.
@@ -22,22 +22,25 @@ $(INSTALLED): environment.txt pyproject.toml
 	$(PY) -c "import matplotlib.pyplot"
 	touch $@
 
-GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0
+# Debian packages the course needs beside pip's: EGL / OpenGL for MuJoCo's headless rendering
+# (Mesa's software renderer where there is no GPU), libusb for Open3D's wheel, bubblewrap for the
+# grader's sandbox. ctypes finds libraries through /sbin/ldconfig itself (not on a user's PATH).
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libusb-1.0-0 bubblewrap
+HAVE_SYSTEM_PACKAGES := $(PYTHON) -c "import ctypes.util as u, shutil, sys; \
+	sys.exit(not all(u.find_library(n) for n in ('EGL', 'OpenGL', 'usb-1.0')) or not shutil.which('bwrap'))"
 
-# MuJoCo renders headless through EGL (Mesa's software renderer where there is no GPU).
-gl-libs:
-	@# ctypes finds libraries through /sbin/ldconfig itself (not on a normal user's PATH).
-	@if $(PYTHON) -c "import ctypes.util as u, sys; sys.exit(not (u.find_library('EGL') and u.find_library('OpenGL')))"; then :; \
+system-libs:
+	@if $(HAVE_SYSTEM_PACKAGES); then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-		echo "Installing the OpenGL libraries MuJoCo renders with ($(GL_PACKAGES))"; \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GL_PACKAGES) >/dev/null; \
+		echo "Installing the system packages the course needs ($(SYSTEM_PACKAGES))"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(SYSTEM_PACKAGES) >/dev/null; \
 	else \
-		echo "MuJoCo needs EGL to render without a display. Install it with:"; \
-		echo "    sudo apt-get install $(GL_PACKAGES)"; \
-		echo "(or run on a machine with a display; see README.md)"; exit 1; \
+		echo "The course needs these Debian/Ubuntu packages. Install them with:"; \
+		echo "    sudo apt-get install $(SYSTEM_PACKAGES)"; \
+		echo "(MuJoCo can render with a display instead of EGL; see README.md)"; exit 1; \
 	fi
 
-doctor: $(INSTALLED) gl-libs
+doctor: $(INSTALLED) system-libs
 	$(PY) -m q1course doctor
 
 lab: doctor
