@@ -1,7 +1,7 @@
 """Render the course's test images from the simulated world, with ground truth.
 
 Run from the repository root:  python assets/render_images.py
-Writes assets/images/<name>.png (robot camera, 640x480), <name>_mask.png (the ball's visible pixels
+Writes q1course/assets/images/<name>.png (robot camera, 640x480), <name>_mask.png (the ball's visible pixels
 from MuJoCo's segmentation rendering) and ground_truth.json. Software rendering is deterministic,
 so running it again reproduces the files byte for byte (tests/test_assets.py checks one).
 """

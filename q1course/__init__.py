@@ -11,5 +11,7 @@ from pathlib import Path
 
 __version__ = "0.1.0"
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
-"""The course's ``assets/`` folder (models, images, ground truth); q1course is installed editable."""
+ASSETS = Path(__file__).resolve().parent / "assets"
+"""What q1course needs at run time, installed with it: ``models/`` (MuJoCo), ``images/`` (test
+images and their ground truth), ``config/``. The repository's top-level ``assets/`` holds only the
+tools that make them."""

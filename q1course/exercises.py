@@ -17,9 +17,6 @@ from pathlib import Path
 
 import nbformat
 
-from q1course import ASSETS
-
-ROOT = ASSETS.parent
 BEGIN = re.compile(r"^(?P<indent>[ \t]*)### BEGIN SOLUTION[ \t]*$")
 END = re.compile(r"^[ \t]*### END SOLUTION[ \t]*$")
 
@@ -103,8 +100,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog="q1course exercises",
                                      description="Generate exercises/ from solutions/ (or check they match).")
     parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if exercises/ is stale")
-    parser.add_argument("--solutions", default=str(ROOT / "solutions"), help="default: the course's solutions/")
-    parser.add_argument("--exercises", default=str(ROOT / "exercises"), help="default: the course's exercises/")
+    parser.add_argument("--solutions", default="solutions", help="default: solutions/ in the current folder")
+    parser.add_argument("--exercises", default="exercises", help="default: exercises/ in the current folder")
     args = parser.parse_args(argv)
     try:
         if args.check:

@@ -1,4 +1,4 @@
-"""The course's test images (``assets/images``) and their ground truth.
+"""The course's test images (``q1course/assets/images``) and their ground truth.
 
 Rendered by ``assets/render_images.py`` from the simulated world: the robot camera's view (640x480
 BGR) of the red ball in various scenes, the ball's visible pixels from MuJoCo's segmentation, and

@@ -1,6 +1,6 @@
 """The simulated world: the Q1 robot, a red ball and an arena in MuJoCo (Gazebo's place).
 
-``World`` loads ``assets/models/arena.xml``, places robot and ball for a seeded scenario, steps the
+``World`` loads ``q1course/assets/models/arena.xml``, places robot and ball for a seeded scenario, steps the
 physics, renders the robot's camera as a BGR uint8 image (what ``cv_bridge`` hands the article's
 node) and gives ground truth: the ball's pixels from MuJoCo's segmentation rendering, its true
 bearing and distance.

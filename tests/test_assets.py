@@ -1,17 +1,20 @@
 """The committed test images are what the world renders, and their ground truth is their masks'."""
 
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from q1course import ASSETS, images
+from q1course import images
 from q1course.sim import World
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
 def render_images():
-    spec = importlib.util.spec_from_file_location("render_images", ASSETS / "render_images.py")
+    spec = importlib.util.spec_from_file_location("render_images", ROOT / "assets" / "render_images.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
