@@ -33,12 +33,14 @@ def _check_hsv(value, case):
     numbers = [number(v) for v in value]
     if any(n is None for n in numbers):
         return "(h, s, v) must be three finite numbers"
+    if not all(isinstance(v, int) for v in value):  # numpy integers arrive as int, bools are refused above
+        return "(h, s, v) must be ints, like OpenCV's 8-bit HSV (round them)"
     h, s, v = numbers
     eh, es, ev = case.expected
     # OpenCV's 8-bit conversion uses fixed-point tables: allow its rounding (one level), and
     # measure hue around the circle, where 179 and 0 are neighbours.
     if not (0 <= h < 180):
-        return f"hue {h:g} is outside OpenCV's 0..179"
+        return f"hue {h:g} is outside OpenCV's 0..179 (a halved angle of 180 is 0)"
     hue_gap = min(abs(h - eh), 180 - abs(h - eh))
     if not (close(hue_gap, 0, abs_tol=1) and close(s, es, abs_tol=1) and close(v, ev, abs_tol=1)):
         return "differs from OpenCV's HSV by more than one level"

@@ -11,8 +11,9 @@ from .checks import close, number
 from .tasks import Case, Task, describe, load_cases
 
 LESSON = "03_p_control_analysis"
-PHASE_MARGIN_DEG = 45.0
-"""The design rule of task 4: the fastest gain that keeps at least this much phase margin."""
+PHASE_MARGIN_DEG = 60.0
+"""The design rule of task 4 (the course's, as in lesson 03; the article gives none): the fastest
+gain that keeps at least this much phase margin."""
 
 _REFERENCES = ("q1course.analysis.margins", "q1course.analysis.margins_of", "q1course.analysis.max_stable_kp",
                "q1course.analysis.max_stable_kp_sampled", "q1course.analysis.recommended_kp")

@@ -64,7 +64,7 @@ class _Remote:
         if status != "ok":
             raise _Broken(f"frame {self.frame}: {value}")
         if value is None:
-            return None  # publishes nothing: the robot keeps its last command (ROS semantics)
+            return None  # publishes nothing: loop.follow keeps the last command
         fields = value.get("fields") if isinstance(value, dict) and "__object__" in value else None
         speeds = [number((fields or {}).get(k)) for k in ("linear_x", "angular_z")]
         if not fields or any(s is None for s in speeds):
@@ -89,7 +89,8 @@ def _run_episodes(task, caller):
             scenario, seed = case.args
             with sim.World(seed=seed, scenario=scenario, width=settings["width"], height=settings["height"]) as world:
                 try:
-                    episode = loop.follow(world, controller=_Remote(caller), duration=settings["duration"],
+                    duration = settings.get("durations", {}).get(scenario, settings["duration"])
+                    episode = loop.follow(world, controller=_Remote(caller), duration=duration,
                                           camera_hz=settings["camera_hz"])
                     problem = judge(episode, settings["camera_hz"])
                 except _Broken as error:
