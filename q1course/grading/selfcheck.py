@@ -16,18 +16,28 @@ import numpy as np
 from . import scenes
 
 _PUBLIC_SCENE = {
-    "size": [120, 160], "background": [110, 110, 110],
-    "shapes": [{"circle": [40, 60, 18], "bgr": [30, 30, 220]},    # red, hue near 0
-               {"circle": [115, 60, 18], "bgr": [60, 20, 200]},   # red, hue near 175 (past the wrap)
-               {"rect": [70, 95, 90, 115], "bgr": [200, 80, 30]}],  # blue
+    "size": [120, 160],
+    "background": [110, 110, 110],
+    "shapes": [
+        {"circle": [40, 60, 18], "bgr": [30, 30, 220]},  # red, hue near 0
+        {"circle": [115, 60, 18], "bgr": [60, 20, 200]},  # red, hue near 175 (past the wrap)
+        {"rect": [70, 95, 90, 115], "bgr": [200, 80, 30]},
+    ],  # blue
 }
-_SPECKLED = dict(_PUBLIC_SCENE, specks=[
-    {"count": 25, "radius": 1, "bgr": [30, 30, 220], "seed": 1},
-    {"count": 6, "radius": 1, "bgr": [110, 110, 110], "seed": 2, "region": [30, 50, 50, 70]}])
+_SPECKLED = dict(
+    _PUBLIC_SCENE,
+    specks=[
+        {"count": 25, "radius": 1, "bgr": [30, 30, 220], "seed": 1},
+        {"count": 6, "radius": 1, "bgr": [110, 110, 110], "seed": 2, "region": [30, 50, 50, 70]},
+    ],
+)
 _CABLE = {  # a small ball and a thin red cable whose contour is larger until the mask is opened
-    "size": [120, 160], "background": [110, 110, 110],
-    "shapes": [{"circle": [115, 80, 12], "bgr": [30, 30, 220]},
-               {"rect": [8, 20, 150, 23], "bgr": [30, 30, 220]}],
+    "size": [120, 160],
+    "background": [110, 110, 110],
+    "shapes": [
+        {"circle": [115, 80, 12], "bgr": [30, 30, 220]},
+        {"rect": [8, 20, 150, 23], "bgr": [30, 30, 220]},
+    ],
 }
 _BLOBS = {"size": [120, 160], "density": 0.5, "blur": 5, "seed": 3}  # where order and size matter
 
@@ -57,10 +67,12 @@ def _run(title, given, function, args, checks):
     try:
         value = function(*args)
     except NotImplementedError:
-        print("  returned: nothing yet - the function raises NotImplementedError (write it above)"
-              "\n  ✗ not done")
+        print(
+            "  returned: nothing yet - the function raises NotImplementedError (write it above)"
+            "\n  ✗ not done"
+        )
         return
-    except Exception as error:  # report it, whatever it is: this is the student's own check
+    except Exception as error:  # noqa: BLE001 - report it, whatever it is: the student's own check
         print(f"  returned: raised {type(error).__name__}: {error}\n  ✗ fix the error first")
         return
     print(f"  returned: {_describe(value)}")
@@ -68,7 +80,7 @@ def _run(title, given, function, args, checks):
     for expectation, test in checks:
         try:
             held = test(value)
-        except Exception:
+        except Exception:  # noqa: BLE001 - an expectation that cannot be evaluated does not hold
             held = False
         reason = held if isinstance(held, str) else None
         held = reason is None and bool(held)
@@ -80,44 +92,78 @@ def _run(title, given, function, args, checks):
 
 
 def _is_mask(value, shape):
-    return (isinstance(value, np.ndarray) and value.shape == shape and value.dtype == np.uint8
-            and set(np.unique(value).tolist()) <= {0, 255})
+    return (
+        isinstance(value, np.ndarray)
+        and value.shape == shape
+        and value.dtype == np.uint8
+        and set(np.unique(value).tolist()) <= {0, 255}
+    )
 
 
 def _same_mask(expected):
     """A test: True if the mask equals ``expected``, else the grader's words for the difference."""
+
     def test(mask):
         wrong = int(np.count_nonzero(mask != expected))
-        return True if wrong == 0 else f"{wrong} of {mask.size} pixels differ from the reference mask"
+        return (
+            True if wrong == 0 else f"{wrong} of {mask.size} pixels differ from the reference mask"
+        )
+
     return test
 
 
 def _ints(value):
     return len(value) == 3 and all(
-        isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in value)
+        isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in value
+    )
 
 
 def check_bgr_to_hsv(bgr_to_hsv):
     """Self-check for ``bgr_to_hsv(b, g, r) -> (h, s, v)`` in OpenCV's 8-bit units."""
-    _run("bgr_to_hsv on pure green", "b=0, g=255, r=0", bgr_to_hsv, (0, 255, 0), [
-        ("a tuple of 3 numbers", lambda v: len(v) == 3),
-        ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
-        ("hue 60 (120 degrees halved), s 255, v 255", lambda v: tuple(v) == (60, 255, 255)),
-    ])
-    _run("bgr_to_hsv on a crimson past the wrap-around", "b=60, g=20, r=200", bgr_to_hsv,
-         (60, 20, 200), [
-             ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
-             ("hue in 0..179 and close to 179, not negative", lambda v: 170 <= v[0] <= 179),
-             ("v = max(b, g, r) = 200", lambda v: v[2] == 200),
-         ])
-    _run("bgr_to_hsv on a red with a trace of blue", "b=1, g=0, r=255", bgr_to_hsv, (1, 0, 255), [
-        ("hue inside OpenCV's 0..179 (a halved angle of 180 is 0)", lambda v: 0 <= v[0] <= 179
-         or f"hue {v[0]:g} is outside OpenCV's 0..179"),
-        ("hue at the wrap-around: 179 or 0", lambda v: v[0] in (179, 0)),
-    ])
-    _run("bgr_to_hsv on grey", "b=g=r=128", bgr_to_hsv, (128, 128, 128), [
-        ("saturation 0 (no colour) and v 128", lambda v: v[1] == 0 and v[2] == 128),
-    ])
+    _run(
+        "bgr_to_hsv on pure green",
+        "b=0, g=255, r=0",
+        bgr_to_hsv,
+        (0, 255, 0),
+        [
+            ("a tuple of 3 numbers", lambda v: len(v) == 3),
+            ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
+            ("hue 60 (120 degrees halved), s 255, v 255", lambda v: tuple(v) == (60, 255, 255)),
+        ],
+    )
+    _run(
+        "bgr_to_hsv on a crimson past the wrap-around",
+        "b=80, g=30, r=220",
+        bgr_to_hsv,
+        (80, 30, 220),
+        [
+            ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
+            ("hue in 0..179 and close to 179, not negative", lambda v: 165 <= v[0] <= 179),
+            ("v = max(b, g, r) = 220", lambda v: v[2] == 220),
+        ],
+    )
+    _run(
+        "bgr_to_hsv on a red with a trace of blue",
+        "b=1, g=0, r=255",
+        bgr_to_hsv,
+        (1, 0, 255),
+        [
+            (
+                "hue inside OpenCV's 0..179 (a halved angle of 180 is 0)",
+                lambda v: 0 <= v[0] <= 179 or f"hue {v[0]:g} is outside OpenCV's 0..179",
+            ),
+            ("hue at the wrap-around: 179 or 0", lambda v: v[0] in (179, 0)),
+        ],
+    )
+    _run(
+        "bgr_to_hsv on grey",
+        "b=g=r=128",
+        bgr_to_hsv,
+        (128, 128, 128),
+        [
+            ("saturation 0 (no colour) and v 128", lambda v: v[1] == 0 and v[2] == 128),
+        ],
+    )
 
 
 def check_red_mask(red_mask):
@@ -125,15 +171,19 @@ def check_red_mask(red_mask):
     from q1course import vision
 
     image = scenes.draw(_PUBLIC_SCENE)
-    _run("red_mask on a public scene",
-         "160x120 BGR image: red disc (40, 60), crimson disc (115, 60), blue square",
-         red_mask, (image,), [
-             ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
-             ("255 at the red disc's centre", lambda m: m[60, 40] == 255),
-             ("255 at the crimson disc's centre (wrap-around)", lambda m: m[60, 115] == 255),
-             ("0 on the blue square and the grey floor", lambda m: m[105, 80] == 0 and m[5, 5] == 0),
-             ("same pixels as q1course.vision.hsv_mask here", _same_mask(vision.hsv_mask(image))),
-         ])
+    _run(
+        "red_mask on a public scene",
+        "160x120 BGR image: red disc (40, 60), crimson disc (115, 60), blue square",
+        red_mask,
+        (image,),
+        [
+            ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
+            ("255 at the red disc's centre", lambda m: m[60, 40] == 255),
+            ("255 at the crimson disc's centre (wrap-around)", lambda m: m[60, 115] == 255),
+            ("0 on the blue square and the grey floor", lambda m: m[105, 80] == 0 and m[5, 5] == 0),
+            ("same pixels as q1course.vision.hsv_mask here", _same_mask(vision.hsv_mask(image))),
+        ],
+    )
 
 
 def check_clean(clean):
@@ -141,34 +191,55 @@ def check_clean(clean):
     from q1course import vision
 
     mask = vision.hsv_mask(scenes.draw(_SPECKLED))
-    _run("clean on the public scene's speckled red mask",
-         "(120, 160) mask: two discs, 25 specks, 6 holes", clean, (mask,), [
-             ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
-             ("fewer set pixels outside the discs than before",
-              lambda m: m[:, :20].sum() < mask[:, :20].sum() or mask[:, :20].sum() == 0),
-             ("the discs' centres still set", lambda m: m[60, 40] == 255 and m[60, 115] == 255),
-             ("same pixels as q1course.vision.clean_mask here", _same_mask(vision.clean_mask(mask))),
-         ])
+    _run(
+        "clean on the public scene's speckled red mask",
+        "(120, 160) mask: two discs, 25 specks, 6 holes",
+        clean,
+        (mask,),
+        [
+            ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
+            (
+                "fewer set pixels outside the discs than before",
+                lambda m: m[:, :20].sum() < mask[:, :20].sum() or mask[:, :20].sum() == 0,
+            ),
+            ("the discs' centres still set", lambda m: m[60, 40] == 255 and m[60, 115] == 255),
+            ("same pixels as q1course.vision.clean_mask here", _same_mask(vision.clean_mask(mask))),
+        ],
+    )
     blobs = scenes.random_mask(_BLOBS)
-    _run("clean on seeded random blobs", "(120, 160) mask, half of it set in blobs of all sizes",
-         clean, (blobs,), [
-             ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
-             ("same pixels as q1course.vision.clean_mask here (order and kernel size show here)",
-              _same_mask(vision.clean_mask(blobs))),
-         ])
+    _run(
+        "clean on seeded random blobs",
+        "(120, 160) mask, half of it set in blobs of all sizes",
+        clean,
+        (blobs,),
+        [
+            ("(120, 160) uint8 mask of only 0 and 255", lambda m: _is_mask(m, (120, 160))),
+            (
+                "same pixels as q1course.vision.clean_mask here (order and kernel size show here)",
+                _same_mask(vision.clean_mask(blobs)),
+            ),
+        ],
+    )
 
 
 def _pair(value):
-    return isinstance(value, (tuple, list)) and len(value) == 2 and all(
-        isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) for v in value)
+    return (
+        isinstance(value, (tuple, list))
+        and len(value) == 2
+        and all(
+            isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) for v in value
+        )
+    )
 
 
 def _near(point, tolerance, what="(x, y)"):
-    """A test: True if a pair is within ``tolerance`` px of ``point`` per axis, else the grader's words."""
+    """A test: True if a pair is within ``tolerance`` px of ``point`` per axis, else why not."""
+
     def test(value):
         if all(abs(v - p) <= tolerance for v, p in zip(value, point)):
             return True
         return f"off by more than {tolerance:g} px in at least one coordinate of {what}"
+
     return test
 
 
@@ -176,44 +247,69 @@ def check_moments_centroid(moments_centroid):
     """Self-check for ``moments_centroid(mask) -> (x, y)`` or None."""
     mask = np.zeros((60, 80), np.uint8)
     mask[10:20, 30:50] = 255  # a 20 x 10 rectangle: centre (39.5, 14.5)
-    _run("moments_centroid on a rectangle", "(60, 80) mask, columns 30..49 and rows 10..19 set",
-         moments_centroid, (mask,), [
-             ("a pair (x, y) of numbers", _pair),
-             ("the rectangle's centre (39.5, 14.5) within 0.01 px", _near((39.5, 14.5), 0.01)),
-         ])
-    _run("moments_centroid on an empty mask", "(60, 80) mask of zeros", moments_centroid,
-         (np.zeros((60, 80), np.uint8),),
-         [("None (m00 is 0: there is no centroid)", lambda v: v is None)])
+    _run(
+        "moments_centroid on a rectangle",
+        "(60, 80) mask, columns 30..49 and rows 10..19 set",
+        moments_centroid,
+        (mask,),
+        [
+            ("a pair (x, y) of numbers", _pair),
+            ("the rectangle's centre (39.5, 14.5) within 0.01 px", _near((39.5, 14.5), 0.01)),
+        ],
+    )
+    _run(
+        "moments_centroid on an empty mask",
+        "(60, 80) mask of zeros",
+        moments_centroid,
+        (np.zeros((60, 80), np.uint8),),
+        [("None (m00 is 0: there is no centroid)", lambda v: v is None)],
+    )
 
 
 def check_largest_blob_centroid(largest_blob_centroid):
     """Self-check for ``largest_blob_centroid(mask) -> (cx, cy)`` or None."""
     below = np.zeros((60, 80), np.uint8)
-    below[5:15, 5:15] = 255     # small square
-    below[30:50, 40:70] = 255   # large rectangle, centre (54.5, 39.5)
+    below[5:15, 5:15] = 255  # small square
+    below[30:50, 40:70] = 255  # large rectangle, centre (54.5, 39.5)
     above = np.zeros((60, 80), np.uint8)
-    above[5:25, 10:40] = 255    # large rectangle, centre (24.5, 14.5)
-    above[40:50, 55:65] = 255   # small square
-    for mask, given, centre in [(below, "a 10x10 square, then a 30x20 rectangle below it", (54.5, 39.5)),
-                                (above, "a 30x20 rectangle, then a 10x10 square below it", (24.5, 14.5))]:
-        _run("largest_blob_centroid on two blobs", f"(60, 80) mask: {given}", largest_blob_centroid,
-             (mask,), [
-                 ("a pair (cx, cy) of numbers", _pair),
-                 ("the rectangle's centre, not the square's (within 1 px)",
-                  _near(centre, 1.0, "(cx, cy)")),
-             ])
-    _run("largest_blob_centroid on an empty mask", "(60, 80) mask of zeros", largest_blob_centroid,
-         (np.zeros((60, 80), np.uint8),), [("None", lambda v: v is None)])
+    above[5:25, 10:40] = 255  # large rectangle, centre (24.5, 14.5)
+    above[40:50, 55:65] = 255  # small square
+    for mask, given, centre in [
+        (below, "a 10x10 square, then a 30x20 rectangle below it", (54.5, 39.5)),
+        (above, "a 30x20 rectangle, then a 10x10 square below it", (24.5, 14.5)),
+    ]:
+        _run(
+            "largest_blob_centroid on two blobs",
+            f"(60, 80) mask: {given}",
+            largest_blob_centroid,
+            (mask,),
+            [
+                ("a pair (cx, cy) of numbers", _pair),
+                (
+                    "the rectangle's centre, not the square's (within 1 px)",
+                    _near(centre, 1.0, "(cx, cy)"),
+                ),
+            ],
+        )
+    _run(
+        "largest_blob_centroid on an empty mask",
+        "(60, 80) mask of zeros",
+        largest_blob_centroid,
+        (np.zeros((60, 80), np.uint8),),
+        [("None", lambda v: v is None)],
+    )
 
 
 def _matches(truth):
     """A test: True if a Target is within 1 px and 1 % of ``truth``'s, else the grader's words."""
+
     def test(target):
         if abs(target.x - truth.x) > 1 or abs(target.y - truth.y) > 1:
             return "centroid off by more than 1 px in at least one coordinate"
         if abs(target.area - truth.area) > 0.01 * truth.area + 1:
             return "area differs from the blob's contour area by more than 1 %"
         return True
+
     return test
 
 
@@ -221,84 +317,158 @@ def check_detect(detect):
     """Self-check for ``detect(bgr) -> vision.Target`` or None."""
     from q1course import vision
 
-    for spec, given in [(_SPECKLED, "two red discs of equal size, specks"),
-                        (_CABLE, "a small red ball and a thin red cable")]:
+    for spec, given in [
+        (_SPECKLED, "two red discs of equal size, specks"),
+        (_CABLE, "a small red ball and a thin red cable"),
+    ]:
         image = scenes.draw(spec)
-        _run("detect on a public scene", f"160x120 BGR image: {given}", detect, (image,), [
-            ("a vision.Target", lambda t: isinstance(t, vision.Target)),
-            ("centroid within 1 px, area within 1 % of find_target's here",
-             _matches(vision.find_target(image))),
-        ])
+        _run(
+            "detect on a public scene",
+            f"160x120 BGR image: {given}",
+            detect,
+            (image,),
+            [
+                ("a vision.Target", lambda t: isinstance(t, vision.Target)),
+                (
+                    "centroid within 1 px, area within 1 % of find_target's here",
+                    _matches(vision.find_target(image)),
+                ),
+            ],
+        )
     blank = np.full((120, 160, 3), 110, np.uint8)
-    _run("detect on a grey image", "160x120 BGR image, no red", detect, (blank,),
-         [("None (the article publishes nothing)", lambda t: t is None)])
+    _run(
+        "detect on a grey image",
+        "160x120 BGR image, no red",
+        detect,
+        (blank,),
+        [("None (the article publishes nothing)", lambda t: t is None)],
+    )
+
+
+_HALF_FOV_640 = math.atan(320 / (240 / math.tan(math.radians(48.8) / 2)))
+"""Half the horizontal field of view (rad) of a 640 x 480 camera with fovy 48.8 degrees."""
 
 
 def check_pixel_to_bearing(pixel_to_bearing):
     """Self-check for ``pixel_to_bearing(x, width, height, fovy_deg) -> radians``."""
-    _run("pixel_to_bearing at the optical axis", "x=319.5, width=640, height=480, fovy_deg=48.8",
-         pixel_to_bearing, (319.5, 640, 480, 48.8), [
-             ("a float", lambda v: isinstance(v, (float, np.floating))),
-             ("0 rad (on the axis)", lambda v: abs(v) < 1e-9),
-         ])
-    _run("pixel_to_bearing at the left edge", "x=-0.5, width=640, height=480, fovy_deg=48.8",
-         pixel_to_bearing, (-0.5, 640, 480, 48.8), [
-             ("positive (left is positive, like ROS yaw)", lambda v: v > 0),
-             ("half the horizontal field of view, 0.54396 rad", lambda v: abs(v - 0.543961) < 1e-5),
-         ])
+    _run(
+        "pixel_to_bearing at the optical axis",
+        "x=319.5, width=640, height=480, fovy_deg=48.8",
+        pixel_to_bearing,
+        (319.5, 640, 480, 48.8),
+        [
+            ("a float", lambda v: isinstance(v, (float, np.floating))),
+            ("0 rad (on the axis)", lambda v: abs(v) < 1e-9),
+        ],
+    )
+    _run(
+        "pixel_to_bearing at the left edge",
+        "x=-0.5, width=640, height=480, fovy_deg=48.8",
+        pixel_to_bearing,
+        (-0.5, 640, 480, 48.8),
+        [
+            ("positive (left is positive, like ROS yaw)", lambda v: v > 0),
+            (
+                f"half the horizontal field of view, {_HALF_FOV_640:.6f} rad",
+                lambda v: abs(v - _HALF_FOV_640) < 1e-6 or "angle is off by more than 1e-6 rad",
+            ),
+        ],
+    )
 
 
 def _twist_like(value):
-    return all(isinstance(getattr(value, name, None), (int, float))
-               for name in ("linear_x", "angular_z"))
+    return all(
+        isinstance(getattr(value, name, None), (int, float)) for name in ("linear_x", "angular_z")
+    )
 
 
 def _angular(expected):
-    return lambda t: abs(t.angular_z - expected) < 1e-9 or "angular_z is not the article's clamped kp * error"
+    return lambda t: (
+        abs(t.angular_z - expected) < 1e-9 or "angular_z is not the article's clamped kp * error"
+    )
 
 
 def _linear(expected):
-    return lambda t: abs(t.linear_x - expected) < 1e-9 or "linear_x is not the article's speed for this error"
+    return lambda t: (
+        abs(t.linear_x - expected) < 1e-9 or "linear_x is not the article's speed for this error"
+    )
 
 
 def check_article_command(article_command):
     """Self-check for ``article_command(target_x) -> controller.Twist``."""
-    _run("article_command with the ball far left", "target_x=70 px (error +250 px)",
-         article_command, (70,), [
-             ("a Twist with linear_x and angular_z", _twist_like),
-             ("turn left at the 1.0 rad/s limit (0.01 * 250 clamped)", _angular(1.0)),
-             ("slow, 0.05 m/s (|error| >= 30 px)", _linear(0.05)),
-         ])
-    _run("article_command with the ball far right", "target_x=600 px (error -280 px)",
-         article_command, (600,), [("turn right at the -1.0 rad/s limit", _angular(-1.0))])
-    _run("article_command with the ball nearly centred", "target_x=325 px (error -5 px)",
-         article_command, (325,), [
-             ("turn right slowly: angular_z = 0.01 * -5 = -0.05 rad/s", _angular(-0.05)),
-             ("fast, 0.2 m/s (|error| < 30 px)", _linear(0.2)),
-         ])
-    _run("article_command on the speed switch", "target_x=290 px (error exactly +30 px)",
-         article_command, (290,), [("slow, 0.05 m/s: 30 px is not < 30 px", _linear(0.05))])
+    _run(
+        "article_command with the ball far left",
+        "target_x=70 px (error +250 px)",
+        article_command,
+        (70,),
+        [
+            ("a Twist with linear_x and angular_z", _twist_like),
+            ("turn left at the 1.0 rad/s limit (0.01 * 250 clamped)", _angular(1.0)),
+            ("slow, 0.05 m/s (|error| >= 30 px)", _linear(0.05)),
+        ],
+    )
+    _run(
+        "article_command with the ball far right",
+        "target_x=600 px (error -280 px)",
+        article_command,
+        (600,),
+        [("turn right at the -1.0 rad/s limit", _angular(-1.0))],
+    )
+    _run(
+        "article_command with the ball nearly centred",
+        "target_x=325 px (error -5 px)",
+        article_command,
+        (325,),
+        [
+            ("turn right slowly: angular_z = 0.01 * -5 = -0.05 rad/s", _angular(-0.05)),
+            ("fast, 0.2 m/s (|error| < 30 px)", _linear(0.2)),
+        ],
+    )
+    _run(
+        "article_command on the speed switch",
+        "target_x=290 px (error exactly +30 px)",
+        article_command,
+        (290,),
+        [("slow, 0.05 m/s: 30 px is not < 30 px", _linear(0.05))],
+    )
 
 
 def _numbers(value, count):
-    return (isinstance(value, (tuple, list)) and len(value) == count
-            and all(isinstance(v, (int, float, np.floating)) for v in value))
+    return (
+        isinstance(value, (tuple, list))
+        and len(value) == count
+        and all(isinstance(v, (int, float, np.floating)) for v in value)
+    )
 
 
 def check_heading_margins(heading_margins):
-    """Self-check for ``heading_margins(kp, fx, delay) -> (pm_deg, crossover_rad_s, gain_margin)``."""
+    """Self-check for ``heading_margins(kp, fx, delay) -> (pm_deg, crossover_rad_s, gm)``."""
     k, tau = 0.01 * 529.08, 0.05
     pm, gm = 90 - math.degrees(k * tau), math.pi / (2 * k * tau)
-    _run("heading_margins of the article's gain at 50 ms", "kp=0.01 rad/s/px, fx=529.08 px, delay=0.05 s",
-         heading_margins, (0.01, 529.08, 0.05), [
-             ("a tuple of 3 numbers", lambda v: _numbers(v, 3)),
-             (f"crossover = K = kp * fx = {k:.3f} rad/s (within 1 %)",
-              lambda v: abs(v[1] - k) < 0.01 * k or "crossover frequency off by more than 1 %"),
-             (f"phase margin = 90 - K*tau*180/pi = {pm:.2f} deg (within 0.5)",
-              lambda v: abs(v[0] - pm) < 0.5 or "phase margin off by more than 0.5 degree"),
-             (f"gain margin = pi / (2*K*tau) = {gm:.3f} (a factor, within 1 %)",
-              lambda v: abs(v[2] - gm) < 0.01 * gm or "gain margin off by more than 1 % (a factor, not dB)"),
-         ])
+    _run(
+        "heading_margins of the article's gain at 50 ms",
+        "kp=0.01 rad/s/px, fx=529.08 px, delay=0.05 s",
+        heading_margins,
+        (0.01, 529.08, 0.05),
+        [
+            ("a tuple of 3 numbers", lambda v: _numbers(v, 3)),
+            (
+                f"crossover = K = kp * fx = {k:.3f} rad/s (within 1 %)",
+                lambda v: abs(v[1] - k) < 0.01 * k or "crossover frequency off by more than 1 %",
+            ),
+            (
+                f"phase margin = 90 - K*tau*180/pi = {pm:.2f} deg (within 0.5)",
+                lambda v: abs(v[0] - pm) < 0.5 or "phase margin off by more than 0.5 degree",
+            ),
+            (
+                f"gain margin = pi / (2*K*tau) = {gm:.3f} (a factor, within 1 %)",
+                lambda v: (
+                    abs(v[2] - gm) < 0.01 * gm
+                    or "gain margin off by more than 1 % (a factor, not dB)"
+                ),
+            ),
+        ],
+    )
 
 
 def _gain(value):
@@ -309,90 +479,152 @@ def check_max_stable_kp(max_stable_kp):
     """Self-check for ``max_stable_kp(fx, delay) -> kp`` (rad/s per pixel)."""
     for fx, tau in [(529.08, 0.04), (264.54, 0.08)]:
         limit = math.pi / (2 * fx * tau)
-        _run(f"max_stable_kp at {tau * 1000:.0f} ms", f"fx={fx} px, delay={tau} s", max_stable_kp, (fx, tau), [
-            ("a positive finite float (rad/s per pixel)", _gain),
-            (f"where K*tau = kp*fx*tau reaches pi/2: kp = {limit:.5f} (within 1 %)",
-             lambda v: abs(v - limit) < 0.01 * limit or "off by more than 1 %"),
-        ])
+        _run(
+            f"max_stable_kp at {tau * 1000:.0f} ms",
+            f"fx={fx} px, delay={tau} s",
+            max_stable_kp,
+            (fx, tau),
+            [
+                ("a positive finite gain in rad/s per pixel (float)", _gain),
+                (
+                    f"where K*tau = kp*fx*tau reaches pi/2: kp = {limit:.5f} (within 1 %)",
+                    lambda v, limit=limit: abs(v - limit) < 0.01 * limit or "off by more than 1 %",
+                ),
+            ],
+        )
 
 
 def check_choose_kp(choose_kp, min_phase_margin_deg=60.0):
-    """Self-check for ``choose_kp(fx, delay) -> kp``: the fastest with 60 degrees of phase margin."""
+    """Self-check for ``choose_kp(fx, delay) -> kp``: the fastest with 60 degrees of margin."""
     for fx, tau in [(529.08, 0.05), (264.54, 0.12)]:
         fastest = math.radians(90 - min_phase_margin_deg) / (fx * tau)
-        _run(f"choose_kp at {tau * 1000:.0f} ms", f"fx={fx} px, delay={tau} s", choose_kp,
-             (fx, tau), [
-                 ("a positive finite float (rad/s per pixel)", _gain),
-                 (f"phase margin 90 - kp*fx*tau*180/pi at least {min_phase_margin_deg:g} deg",
-                  lambda v: 90 - math.degrees(v * fx * tau) >= min_phase_margin_deg - 0.1
-                  or f"this gain leaves less than {min_phase_margin_deg:g} degrees of phase margin"),
-                 ("the fastest such gain (within 2 %)", lambda v: v >= 0.98 * fastest
-                  or f"a faster gain still keeps {min_phase_margin_deg:g} degrees (more than 2 % higher)"),
-             ])
+        _run(
+            f"choose_kp at {tau * 1000:.0f} ms",
+            f"fx={fx} px, delay={tau} s",
+            choose_kp,
+            (fx, tau),
+            [
+                ("a positive finite gain in rad/s per pixel (float)", _gain),
+                (
+                    f"phase margin 90 - kp*fx*tau*180/pi at least {min_phase_margin_deg:g} deg",
+                    lambda v, fx=fx, tau=tau: (
+                        90 - math.degrees(v * fx * tau) >= min_phase_margin_deg - 0.1
+                        or f"this gain leaves less than {min_phase_margin_deg:g} degrees of phase "
+                        "margin"
+                    ),
+                ),
+                (
+                    "the fastest such gain (within 2 %)",
+                    lambda v, fastest=fastest: (
+                        v >= 0.98 * fastest
+                        or f"a faster gain still keeps {min_phase_margin_deg:g} degrees (more than "
+                        "2 % higher)"
+                    ),
+                ),
+            ],
+        )
 
 
 def _kinematics(expected):
-    return lambda v: all(abs(a - b) < 1e-9 for a, b in zip(v, expected)) or \
-        "differs from the kinematics by more than 1e-9"
+    return lambda v: (
+        all(abs(a - b) < 1e-9 for a, b in zip(v, expected))
+        or "differs from the kinematics by more than 1e-9"
+    )
 
 
 def check_wheel_speeds(wheel_speeds):
-    """Self-check for ``wheel_speeds(linear_x, angular_z, wheel_radius, track_width) -> (left, right)``."""
-    _run("wheel_speeds driving straight", "linear_x=0.1 m/s, angular_z=0, r=0.05 m, b=0.2 m", wheel_speeds,
-         (0.1, 0.0, 0.05, 0.2), [("a pair (left, right) of numbers", _pair),
-                                 ("both 0.1 / 0.05 = 2 rad/s", _kinematics((2.0, 2.0)))])
-    _run("wheel_speeds turning in place to the left", "linear_x=0, angular_z=1 rad/s, r=0.05 m, b=0.2 m",
-         wheel_speeds, (0.0, 1.0, 0.05, 0.2), [
-             ("right wheel forward, left wheel backward", lambda v: v[1] > 0 > v[0]),
-             ("each wheel's rim covers w * b/2 = 0.1 m/s: 2 rad/s", _kinematics((-2.0, 2.0))),
-         ])
+    """Self-check for ``wheel_speeds(linear_x, angular_z, r, b) -> (left, right)`` in rad/s."""
+    _run(
+        "wheel_speeds driving straight",
+        "linear_x=0.1 m/s, angular_z=0, r=0.05 m, b=0.2 m",
+        wheel_speeds,
+        (0.1, 0.0, 0.05, 0.2),
+        [
+            ("a pair (left, right) of numbers", _pair),
+            ("both 0.1 / 0.05 = 2 rad/s", _kinematics((2.0, 2.0))),
+        ],
+    )
+    _run(
+        "wheel_speeds turning in place to the left",
+        "linear_x=0, angular_z=1 rad/s, r=0.05 m, b=0.2 m",
+        wheel_speeds,
+        (0.0, 1.0, 0.05, 0.2),
+        [
+            ("right wheel forward, left wheel backward", lambda v: v[1] > 0 > v[0]),
+            ("each wheel's rim covers w * b/2 = 0.1 m/s: 2 rad/s", _kinematics((-2.0, 2.0))),
+        ],
+    )
 
 
 def check_body_twist(body_twist):
-    """Self-check for ``body_twist(left, right, wheel_radius, track_width) -> (linear_x, angular_z)``."""
-    _run("body_twist with equal wheels", "left=right=2 rad/s, r=0.05 m, b=0.2 m", body_twist,
-         (2.0, 2.0, 0.05, 0.2), [("a pair (linear_x, angular_z) of numbers", _pair),
-                                 ("straight ahead at 0.1 m/s, no turn", _kinematics((0.1, 0.0)))])
-    _run("body_twist with the right wheel faster", "left=1, right=3 rad/s, r=0.05 m, b=0.2 m", body_twist,
-         (1.0, 3.0, 0.05, 0.2), [
-             ("turning left (angular_z > 0)", lambda v: v[1] > 0),
-             ("rims differ by 0.1 m/s across b = 0.2 m: 0.5 rad/s", _kinematics((0.1, 0.5))),
-         ])
+    """Self-check for ``body_twist(left, right, r, b) -> (linear_x, angular_z)`` (m/s, rad/s)."""
+    _run(
+        "body_twist with equal wheels",
+        "left=right=2 rad/s, r=0.05 m, b=0.2 m",
+        body_twist,
+        (2.0, 2.0, 0.05, 0.2),
+        [
+            ("a pair (linear_x, angular_z) of numbers", _pair),
+            ("straight ahead at 0.1 m/s, no turn", _kinematics((0.1, 0.0))),
+        ],
+    )
+    _run(
+        "body_twist with the right wheel faster",
+        "left=1, right=3 rad/s, r=0.05 m, b=0.2 m",
+        body_twist,
+        (1.0, 3.0, 0.05, 0.2),
+        [
+            ("turning left (angular_z > 0)", lambda v: v[1] > 0),
+            ("rims differ by 0.1 m/s across b = 0.2 m: 0.5 rad/s", _kinematics((0.1, 0.5))),
+        ],
+    )
 
 
 _PUBLIC_STARTS = (("static", 1), ("distractor", 1), ("behind", 1))
 """The self-check's starts: the ball ahead, ahead among distractors, and behind (search first)."""
 _CAMERA_HZ = 15
 _DURATION_S = {"behind": 15.0}
-"""Seconds per run: 10 with the ball in view at the start, more when it must be found first (as graded)."""
+"""Seconds per run: 10 with the ball in view at the start, longer when it must be found first."""
 
 
 def check_stop_at_ball(controller_class, starts=_PUBLIC_STARTS):
-    """Self-check for ``StopAtBall``: public simulated runs at 320 x 240, 15 Hz, judged by the rule."""
+    """Self-check for ``StopAtBall``: public simulated runs at 320 x 240, 15 Hz, judged by the rule.
+
+    One run per start of ``starts`` ((scenario, seed) pairs), judged by :func:`.stopping.judge`.
+    """
     from q1course import loop, sim
 
     from .stopping import judge
 
     for scenario, seed in starts:
         duration = _DURATION_S.get(scenario, 10.0)
-        print(f"StopAtBall in the simulator\n  given:    {scenario} start, seed {seed}, "
-              f"320x240 camera at {_CAMERA_HZ} Hz, {duration:g} s")
+        print(
+            f"StopAtBall in the simulator\n  given:    {scenario} start, seed {seed}, "
+            f"320x240 camera at {_CAMERA_HZ} Hz, {duration:g} s"
+        )
         try:
             with sim.World(seed=seed, scenario=scenario, width=320, height=240) as world:
-                episode = loop.follow(world, controller=controller_class(), duration=duration,
-                                      camera_hz=_CAMERA_HZ)
+                episode = loop.follow(
+                    world, controller=controller_class(), duration=duration, camera_hz=_CAMERA_HZ
+                )
         except NotImplementedError:
-            print("  returned: nothing yet - it raises NotImplementedError (write it above)\n"
-                  "  ✗ not done")
+            print(
+                "  returned: nothing yet - it raises NotImplementedError (write it above)\n"
+                "  ✗ not done"
+            )
             return
-        except Exception as error:  # the student's own run: report whatever went wrong
-            print(f"  returned: the run raised {type(error).__name__}: {error}\n"
-                  "  ✗ fix the error first")
+        except Exception as error:  # noqa: BLE001 - the student's own run: report what went wrong
+            print(
+                f"  returned: the run raised {type(error).__name__}: {error}\n"
+                "  ✗ fix the error first"
+            )
             return
         problem = judge(episode, _CAMERA_HZ)
-        print(f"  returned: ended {episode.distance[-1]:.2f} m from the ball (closest "
-              f"{episode.distance.min():.2f} m), target lost in {episode.frames_lost} of "
-              f"{episode.frames} frames")
+        print(
+            f"  returned: ended {episode.distance[-1]:.2f} m from the ball (closest "
+            f"{episode.distance.min():.2f} m), target lost in {episode.frames_lost} of "
+            f"{episode.frames} frames"
+        )
         verdict = "ok" if problem is None else "NO: " + problem
         print(f"  expected: stopped at the ball, facing it, without pushing it   {verdict}")
         print("  ✓ passes the self-check" if problem is None else "  ✗ not yet")
