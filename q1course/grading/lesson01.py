@@ -33,7 +33,7 @@ def _check_hsv(value, case):
     numbers = [number(v) for v in value]
     if any(n is None for n in numbers):
         return "(h, s, v) must be three finite numbers"
-    if not all(isinstance(v, int) for v in value):  # numpy integers arrive as int, bools are refused above
+    if not all(isinstance(v, int) for v in value):  # numpy integers arrive as int; no bools here
         return "(h, s, v) must be ints, like OpenCV's 8-bit HSV (round them)"
     h, s, v = numbers
     eh, es, ev = case.expected
