@@ -1,117 +1,38 @@
-"""The closed loop: camera -> detector -> controller -> wheels -> physics, frame after frame.
+"""The closed loop on the simulated robot, one row per camera frame: :func:`follow` and its
+:class:`Episode`.
 
-This is the article's ROS 2 graph with MuJoCo in Gazebo's place::
+The article's ROS 2 graph with MuJoCo in Gazebo's place::
 
-    /camera/image_raw --> color_detector --> /target_position --> simple_controller --> /cmd_vel
-      World.render()     detector(bgr)        Target | None        controller(target)     Twist
-                                                                                            |
-      World.step()  <-- World.set_wheel_speeds()  <-- wheel_speeds() (differential drive) <-+
+    World.render() -> detector -> Target | None -> controller -> Twist | None
+        [-> safety -> Twist] -> wheel_speeds -> World.set_wheel_speeds() -> World.step()
 
-:func:`follow` runs it on a :class:`~q1course.sim.World` and returns an :class:`Episode`: one row
-per camera frame (what the robot saw, what it commanded, where robot and ball really were) and
-a summary (did it reach the ball, how fast, how many frames without a target).
-
-Timing. At each camera tick ``t_k = t_0 + k / camera_hz`` the camera image is rendered, the
-detector and controller run (taking no simulated time), the command is converted to wheel speeds
-and the physics is stepped to the next tick. ``latency_frames = d`` applies the command computed
-from frame ``k`` at time ``t_k + d / camera_hz`` (until then the previous command stays on the
-wheels; before the first command arrives the wheels are at rest), exactly the model of
-:func:`q1course.analysis.sampled_heading_loop` with ``delay_frames = d`` (fractions too).
-
-ROS semantics kept: a controller that returns ``None`` publishes nothing, so the robot keeps its
-last command (the article's behaviour when no target arrives). The course's
-:class:`~q1course.controller.PController` returns a command for ``None`` too (search or stop).
-
-Stopping. The episode runs for the whole ``duration`` by default, because the article's
-controller never stops: at the ball it keeps pushing it (lesson 4 shows this and fixes it in the
-controller with ``stop_area``). ``stop_when_reached=True`` ends the *simulation* at the first
-frame that touches the ball, which saves time when only "did it get there, how fast" matters.
-
-Built on this module, never imported by it: :mod:`q1course.experiments` (lesson 4's
-measurements: step response, decay rate, success over seeds) and :mod:`q1course.replay` (video,
-plot and the ``q1course follow`` command).
+Frame ``k`` is taken at ``t_0 + k / camera_hz`` (simulated seconds); detector and controller
+take no simulated time; the command reaches the wheels ``latency_frames`` later (fractions
+allowed), the model of :func:`q1course.analysis.sampled_heading_loop`. Lesson 4 explains it.
 """
 
 import math
 import sys
-import time as _time
+import time
 from collections import deque
 from dataclasses import dataclass, field, fields
 
-import cv2
 import numpy as np
 
 from q1course import sim, vision
-from q1course._checks import real_number
+from q1course._checks import function, instance_of, integer, real_number
 from q1course.controller import Twist, article_controller
+from q1course.kinematics import body_twist as body_twist  # public here too: lessons use loop.*
+from q1course.kinematics import wheel_speeds
 
 TOUCH_DISTANCE = 0.13
-"""Robot-centre to ball-centre distance (metres) counted as touching the ball.
-
-The chassis reaches 0.08 m ahead of the wheel axle (the robot's centre) and the ball's radius is
-0.04 m, so a head-on touch is at 0.12 m; 1 cm more tolerates the ball rolling off the bumper.
-"""
+"""Robot-centre to ball-centre distance (metres) counted as touching the ball: the chassis reaches
+0.08 m ahead of the axle, the ball's radius is 0.04 m, plus 1 cm."""
 
 _PER_TICK = ("time", "robot_x", "robot_y", "robot_yaw", "ball_x", "ball_y", "distance", "bearing",
-             "target_x", "target_y", "target_area", "linear_x", "angular_z", "wheel_left", "wheel_right")
-
-
-# --- differential-drive kinematics -----------------------------------------------------------
-def _finite(name, value):
-    return real_number(name, value)
-
-
-def _positive(name, value, allow_inf=False):
-    return real_number(name, value, minimum=0, strict=True, allow_inf=allow_inf)
-
-
-def wheel_speeds(twist, wheel_radius, track_width, max_wheel_speed=math.inf):
-    """Wheel speeds that drive a differential-drive base at ``twist``.
-
-    ``left = (v - w * b / 2) / r`` and ``right = (v + w * b / 2) / r``. If either exceeds
-    ``max_wheel_speed`` both are scaled down by the same factor, which keeps the path's
-    curvature ``w / v`` (the robot still turns onto the same arc, only slower) — clipping each
-    wheel separately would change the direction of travel.
-
-    Parameters
-    ----------
-    twist : Twist
-        ``linear_x`` (m/s, forward) and ``angular_z`` (rad/s, positive turns left).
-    wheel_radius : float
-        Wheel radius ``r`` in metres, > 0.
-    track_width : float
-        Distance ``b`` between the wheel contact points in metres, > 0.
-    max_wheel_speed : float
-        Largest wheel speed in rad/s, > 0 (default: no limit).
-
-    Returns
-    -------
-    (float, float)
-        ``(left, right)`` wheel speeds in rad/s, positive rolls the robot forward.
-    """
-    if not (hasattr(twist, "linear_x") and hasattr(twist, "angular_z")):
-        raise TypeError(f"twist must be a Twist (with linear_x in m/s and angular_z in rad/s), got {twist!r}")
-    v = _finite("twist.linear_x", twist.linear_x)
-    w = _finite("twist.angular_z", twist.angular_z)
-    r = _positive("wheel_radius", wheel_radius)
-    b = _positive("track_width", track_width)
-    limit = _positive("max_wheel_speed", max_wheel_speed, allow_inf=True)
-    left, right = (v - w * b / 2) / r, (v + w * b / 2) / r
-    largest = max(abs(left), abs(right))
-    if largest > limit:
-        left, right = left * limit / largest, right * limit / largest
-    return left, right
-
-
-def body_twist(left, right, wheel_radius, track_width):
-    """The Twist that wheel speeds ``left``, ``right`` (rad/s) produce: the inverse of :func:`wheel_speeds`.
-
-    ``linear_x = r * (left + right) / 2`` (m/s), ``angular_z = r * (right - left) / b`` (rad/s).
-    """
-    left, right = _finite("left", left), _finite("right", right)
-    r = _positive("wheel_radius", wheel_radius)
-    b = _positive("track_width", track_width)
-    return Twist(linear_x=r * (left + right) / 2, angular_z=r * (right - left) / b)
+             "target_x", "target_y", "target_area", "linear_x", "angular_z", "wheel_left",
+             "wheel_right")
+_STAGES = ("render", "detect", "control", "physics", "record", "bookkeeping")
 
 
 # --- the episode record ----------------------------------------------------------------------
@@ -135,8 +56,9 @@ class Episode:
         What the detector returned: centroid in pixels and blob area in pixels (``NaN`` when it
         returned ``None``; area ``NaN`` too when the detector's target has no ``area``).
     linear_x, angular_z : ndarray
-        The command computed from this frame, m/s and rad/s (the held one when the controller
-        returned ``None``). With ``latency_frames > 0`` it reaches the wheels later.
+        The command sent from this frame, m/s and rad/s: the controller's (the held one when it
+        returned ``None``), or the safety layer's output when there is one. With
+        ``latency_frames > 0`` it reaches the wheels later.
     wheel_left, wheel_right : ndarray
         Wheel speeds in rad/s on the motors just before the next frame (after the latency and
         the wheel speed limit).
@@ -296,228 +218,227 @@ class Episode:
 
 
 # --- the loop --------------------------------------------------------------------------------
-def _check_target(target):
+def _checked_target(target):
     if target is None:
         return None
     try:
         x, y = float(target.x), float(target.y)
     except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"detector must return a Target (with .x, .y in pixels) or None, got {target!r}") from None
+        raise TypeError(f"detector must return a Target (with .x, .y in pixels) or None, "
+                        f"got {target!r}") from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"detector returned a target at non-finite pixels ({x}, {y}); return None for no target")
+        raise ValueError(f"detector returned a target at non-finite pixels ({x}, {y}); "
+                         f"return None for no target")
     return target
 
 
-def _check_twist(twist):
+def _checked_twist(twist, source):
     try:
         v, w = float(twist.linear_x), float(twist.angular_z)
     except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"controller must return a Twist (linear_x m/s, angular_z rad/s) or None, "
+        raise TypeError(f"{source} must return a Twist (linear_x m/s, angular_z rad/s), "
                         f"got {twist!r}") from None
     if not (math.isfinite(v) and math.isfinite(w)):
-        raise ValueError(f"controller returned a non-finite command linear_x={v}, angular_z={w}")
+        raise ValueError(f"{source} returned a non-finite command linear_x={v}, angular_z={w}")
     return Twist(v, w)
 
 
-class _TopView:
-    """Draws the robot's and the ball's paths on the arena's top camera image."""
+class _Stopwatch:
+    """Wall-clock seconds per stage of the loop, added up over the frames."""
 
-    def __init__(self, world, size):
-        camera = world.model.camera("top")
-        self.size = size
-        self.height = float(world.data.cam_xpos[camera.id][2])
-        self.origin = world.data.cam_xpos[camera.id][:2].copy()
-        self.focal = (size / 2) / math.tan(math.radians(float(world.model.cam_fovy[camera.id])) / 2)
-        self.robot, self.ball = [], []
+    def __init__(self):
+        self.seconds = dict.fromkeys(_STAGES, 0.0)
+        self._last = time.perf_counter()
 
-    def pixel(self, x, y, z=0.03):
-        # The top camera looks straight down with image right = +x and image up = +y.
-        scale = self.focal / (self.height - z)
-        center = (self.size - 1) / 2
-        return (int(round(center + scale * (x - self.origin[0]))), int(round(center - scale * (y - self.origin[1]))))
-
-    def draw(self, image, pose, ball):
-        self.robot.append(self.pixel(pose.x, pose.y))
-        self.ball.append(self.pixel(ball[0], ball[1]))
-        canvas = image.copy()
-        thickness = max(1, self.size // 200)
-        for path, colour in ((self.ball, (60, 60, 220)), (self.robot, (200, 120, 30))):
-            if len(path) > 1:
-                cv2.polylines(canvas, [np.array(path, np.int32)], False, colour, thickness, cv2.LINE_AA)
-        nose = self.pixel(pose.x + 0.2 * math.cos(pose.yaw), pose.y + 0.2 * math.sin(pose.yaw))
-        cv2.line(canvas, self.robot[-1], nose, (0, 200, 0), thickness, cv2.LINE_AA)
-        return canvas
+    def lap(self, stage):
+        """Charge the time since the previous lap to ``stage``."""
+        now = time.perf_counter()
+        self.seconds[stage] += now - self._last
+        self._last = now
 
 
-def _record_camera(image, target, size, t, twist):
-    frame = vision.draw_target(image, target)
-    width, height = size
-    if frame.shape[:2] != (height, width):
-        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
-    scale = width / 640
-    cv2.putText(frame, f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
-                (5, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, max(0.8 * scale, 0.35), (255, 255, 255),
-                1, cv2.LINE_AA)
-    return frame
+class _Wheels:
+    """Commands on their way to the motors, ``latency_frames`` late, and the physics clock.
+
+    The clock counts whole physics steps: frame ``k`` is taken at step ``round(k * per_frame)``
+    and its command arrives at step ``round((k + latency) * per_frame)``, so frames stay
+    ``1 / camera_hz`` apart on average (16 or 17 steps at 30 Hz) and fractional latencies are
+    exact.
+    """
+
+    def __init__(self, world, camera_hz, latency_frames):
+        self.world = world
+        self.per_frame = 1.0 / (camera_hz * world.timestep)
+        self.latency = latency_frames
+        self.pending = deque()  # (step at which it reaches the wheels, Twist)
+        self.speeds = (0.0, 0.0)  # at rest until the first command arrives
+        self.steps = 0
+
+    def send(self, k, twist):
+        """Queue frame ``k``'s command."""
+        self.pending.append((round((k + self.latency) * self.per_frame), twist))
+
+    def run_to_frame(self, k):
+        """Step the physics to frame ``k``, applying the commands that arrive on the way."""
+        world = self.world
+        next_frame = max(self.steps + 1, round(k * self.per_frame))
+        while self.pending and self.pending[0][0] < next_frame:
+            when, twist = self.pending.popleft()
+            if when > self.steps:
+                world.step((when - self.steps) * world.timestep)
+                self.steps = when
+            self.speeds = world.set_wheel_speeds(*wheel_speeds(
+                twist, world.wheel_radius, world.track_width, world.max_wheel_speed))
+        world.step((next_frame - self.steps) * world.timestep)
+        self.steps = next_frame
+
+
+def _row(world, target, command):
+    pose, ball = world.robot_pose(), world.ball_position()
+    seen = target is not None
+    return {"time": world.time, "robot_x": pose.x, "robot_y": pose.y, "robot_yaw": pose.yaw,
+            "ball_x": ball[0], "ball_y": ball[1],
+            "distance": math.hypot(ball[0] - pose.x, ball[1] - pose.y),
+            "bearing": world.ball_bearing(),
+            "target_x": float(target.x) if seen else math.nan,
+            "target_y": float(target.y) if seen else math.nan,
+            "target_area": float(getattr(target, "area", math.nan)) if seen else math.nan,
+            "linear_x": command.linear_x, "angular_z": command.angular_z}
+
+
+def _checked_arguments(world, detector, controller, safety, on_frame, duration, camera_hz,
+                       latency_frames, record_fps, record_width):
+    function("detector", detector, "bgr -> Target | None")
+    function("controller", controller, "Target | None -> Twist | None")
+    width = getattr(controller, "image_width", None)
+    if width is not None and width != world.width:
+        raise ValueError(f"controller.image_width is {width} px but the world's images are "
+                         f"{world.width} px wide: build the controller with "
+                         f"image_width={world.width} (and scale kp by {width}/{world.width})")
+    if safety is not None and not callable(getattr(safety, "step", None)):
+        raise TypeError(f"safety must have a step(command, t) -> Twist method, got {safety!r}")
+    if on_frame is not None:
+        function("on_frame", on_frame, "(t, image, target, command)")
+    real_number("duration", duration, minimum=0, strict=True)
+    if real_number("camera_hz", camera_hz, minimum=0, strict=True) > 1 / world.timestep:
+        raise ValueError(f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, "
+                         f"got {camera_hz!r}")
+    real_number("latency_frames", latency_frames, minimum=0)
+    real_number("record_fps", record_fps, minimum=0, strict=True)
+    integer("record_width", record_width, minimum=16, maximum=1280)
 
 
 def follow(world, detector=vision.find_target, controller=None, duration=20.0, camera_hz=30.0,
-           latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0, record_width=320,
-           progress=False):
-    """Run the camera -> detector -> controller -> wheels loop on ``world`` and record it.
-
-    The run starts from the world's current state (``sim.World(seed=...)`` places robot and ball;
-    call ``world.reset()`` to start a scenario again) and advances its clock.
+           latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0,
+           record_width=320, progress=False, safety=None, on_frame=None):
+    """Run the camera -> detector -> controller -> wheels loop on ``world``, from its current
+    state, and record it.
 
     Parameters
     ----------
     world : sim.World
-        The simulated arena.
+        The simulated arena; its clock advances.
     detector : callable
-        ``bgr image (H, W, 3) uint8 -> Target | None``; default the article's
-        :func:`q1course.vision.find_target`. Anything with ``.x`` and ``.y`` (pixels) will do.
+        ``bgr image (H, W, 3) uint8 -> Target | None`` (anything with ``.x``, ``.y`` in pixels);
+        default :func:`q1course.vision.find_target`.
     controller : callable or None
         ``Target | None -> Twist | None``; ``None`` returned keeps the last command (as in ROS).
-        Default: the article's controller for the world's camera,
-        :func:`~q1course.controller.article_controller` (exactly ``PController()`` at 640x480).
-        If it has ``reset()``, it is called first, so runs do not depend on earlier ones; if it
-        has ``image_width``, it must match the world's.
+        Default :func:`~q1course.controller.article_controller` for the world's camera. Its
+        ``reset()``, if any, is called first; its ``image_width``, if any, must be the world's.
     duration : float
         Simulated seconds to run, > 0.
     camera_hz : float
-        Camera frames (and commands) per second, > 0; at most the physics rate.
+        Camera frames (and commands) per second, > 0, at most the physics rate.
     latency_frames : float
-        Frames between taking an image and applying its command, >= 0. Fractions are allowed:
-        1.3 at 30 Hz is one frame of transport plus 10 ms of processing.
+        Frames from taking an image to applying its command, >= 0 (fractions allowed).
     record : bool
         Keep video frames (camera with detection, top-down view) at ``record_fps``.
     stop_when_reached : bool
-        End at the first frame touching the ball (keyword only; default runs the whole duration).
+        End at the first frame touching the ball (default: run the whole duration).
     record_fps : float
-        Frames per second recorded when ``record`` (at most ``camera_hz``).
+        Recorded frames per second (at most ``camera_hz`` are recorded).
     record_width : int
-        Width in pixels of the recorded camera frames (rounded down to even, as video encoders
-        need); the top view is as high as they are.
+        Width in pixels of the recorded camera frames, 16..1280 (rounded down to even).
     progress : bool
-        Show a tqdm progress bar on stderr (for the command line, not for notebooks).
+        Show a tqdm progress bar on stderr (for the command line).
+    safety : object or None
+        Has ``step(command, t) -> Twist``: ``command`` is the controller's Twist this frame or
+        None when it published nothing, ``t`` is ``world.time`` (s). Its output is what goes to
+        the wheels and into the Episode's ``linear_x`` / ``angular_z``. Its ``reset()``, if
+        any, is called first.
+    on_frame : callable or None
+        ``on_frame(t, image, target, command)`` once per frame after the command is decided:
+        ``t`` = ``world.time`` at capture (s), ``image`` the BGR frame (not a copy),
+        ``target`` the detection or None, ``command`` the Twist sent. Its return is ignored.
 
     Returns
     -------
     Episode
     """
-    if not isinstance(world, sim.World):
-        raise TypeError(f"world must be a q1course.sim.World, got {type(world).__name__}")
-    if not callable(detector):
-        raise TypeError(f"detector must be callable bgr -> Target | None, got {detector!r}")
+    instance_of("world", world, sim.World, "a q1course.sim.World")
     if controller is None:
         controller = article_controller(world.intrinsics)
-    if not callable(controller):
-        raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
-    width = getattr(controller, "image_width", None)
-    if width is not None and width != world.width:
-        raise ValueError(f"controller.image_width is {width} px but the world's images are {world.width} px "
-                         f"wide: build the controller with image_width={world.width} (and scale kp by "
-                         f"{width}/{world.width})")
-    duration = _positive("duration", duration)
-    camera_hz = _positive("camera_hz", camera_hz)
-    if camera_hz > 1 / world.timestep:
-        raise ValueError(f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, got {camera_hz!r}")
-    if isinstance(latency_frames, bool) or not hasattr(latency_frames, "__float__") or not (
-            math.isfinite(float(latency_frames)) and float(latency_frames) >= 0):
-        raise ValueError(f"latency_frames must be a number of frames >= 0, got {latency_frames!r}")
+    _checked_arguments(world, detector, controller, safety, on_frame, duration, camera_hz,
+                       latency_frames, record_fps, record_width)
+    duration, camera_hz = float(duration), float(camera_hz)
     latency_frames = float(latency_frames)
-    record_fps = _positive("record_fps", record_fps)
-    if (isinstance(record_width, bool) or not isinstance(record_width, (int, np.integer))
-            or not 16 <= record_width <= 1280):
-        raise ValueError(f"record_width must be an int number of pixels in 16..1280, got {record_width!r}")
-    record_every = max(1, round(camera_hz / record_fps))
-    if hasattr(controller, "reset"):
-        controller.reset()
+    observers = [] if on_frame is None else [on_frame]
+    if record:
+        from q1course.replay import Recorder  # not at the top: replay imports this module
+
+        recorder = Recorder(world, every=max(1, round(camera_hz / record_fps)), width=record_width)
+        observers.insert(0, recorder)
+    for part in (controller, safety):
+        if hasattr(part, "reset"):
+            part.reset()
 
     n = int(round(duration * camera_hz))
     rows = {name: np.full(n, np.nan) for name in _PER_TICK}
-    stages = dict.fromkeys(("render", "detect", "control", "physics", "record", "bookkeeping"), 0.0)
-    camera_frames, top_frames, frame_times = [], [], []
-    if record:
-        # Video encoders (H.264, yuv420p) need even frame sizes.
-        record_size = (record_width - record_width % 2, 0)
-        height = int(round(world.height * record_size[0] / world.width))
-        record_size = (record_size[0], max(16, height - height % 2))
-        top = _TopView(world, record_size[1])
-    limit = world.max_wheel_speed
-    radius, track = world.wheel_radius, world.track_width
-    # Integer physics-step clock: frame k is taken at step round(k * per_frame) and its command
-    # reaches the wheels at step round((k + latency_frames) * per_frame), so frames stay
-    # 1/camera_hz apart on average (16 or 17 steps at 30 Hz) and fractional latencies are exact.
-    per_frame = 1.0 / (camera_hz * world.timestep)
-    pending = deque()  # (step at which it reaches the wheels, Twist)
+    wheels = _Wheels(world, camera_hz, latency_frames)
     command = Twist(0.0, 0.0)  # the controller's last published command
-    wheels = (0.0, 0.0)  # what the wheels are driven at; at rest until the first command arrives
-    done = 0  # physics steps taken in this episode
-    start = world.time
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n, unit="frame", desc=f"{world.scenario} seed {world.seed}", file=sys.stderr)
-    clock = _time.perf_counter
-    last = n
+    bar = _progress_bar(world, n) if progress else None
+    watch = _Stopwatch()
+    frames = n
     try:
         for k in range(n):
-            t0 = clock()
             image = world.render()
-            t1 = clock()
-            target = _check_target(detector(image))
-            t2 = clock()
+            watch.lap("render")
+            target = _checked_target(detector(image))
+            watch.lap("detect")
             published = controller(target)
             if published is not None:
-                command = _check_twist(published)
-            pending.append((round((k + latency_frames) * per_frame), command))
-            t3 = clock()
-            pose, ball = world.robot_pose(), world.ball_position()
-            distance = math.hypot(ball[0] - pose.x, ball[1] - pose.y)
-            values = (world.time, pose.x, pose.y, pose.yaw, ball[0], ball[1], distance, world.ball_bearing(),
-                      math.nan if target is None else float(target.x),
-                      math.nan if target is None else float(target.y),
-                      float(getattr(target, "area", math.nan)) if target is not None else math.nan,
-                      command.linear_x, command.angular_z, math.nan, math.nan)
-            for name, value in zip(_PER_TICK, values):
+                command = _checked_twist(published, "controller")
+            if safety is not None:
+                command = _checked_twist(safety.step(published, world.time), "safety.step")
+            wheels.send(k, command)
+            watch.lap("control")
+            for name, value in _row(world, target, command).items():
                 rows[name][k] = value
-            t4 = clock()
-            if record and k % record_every == 0:
-                camera_frames.append(_record_camera(image, target, record_size, world.time - start, command))
-                top_frames.append(top.draw(world.render_top(top.size), pose, ball))
-                frame_times.append(world.time)
-            t5 = clock()
-            next_frame = max(done + 1, round((k + 1) * per_frame))
-            while pending and pending[0][0] < next_frame:
-                when, applied = pending.popleft()
-                if when > done:
-                    world.step((when - done) * world.timestep)
-                    done = when
-                wheels = world.set_wheel_speeds(*wheel_speeds(applied, radius, track, limit))
-            world.step((next_frame - done) * world.timestep)
-            done = next_frame
-            t6 = clock()
-            rows["wheel_left"][k], rows["wheel_right"][k] = wheels
-            stages["render"] += t1 - t0
-            stages["detect"] += t2 - t1
-            stages["control"] += t3 - t2
-            stages["bookkeeping"] += t4 - t3
-            stages["record"] += t5 - t4
-            stages["physics"] += t6 - t5
+            watch.lap("bookkeeping")
+            for observer in observers:
+                observer(world.time, image, target, command)
+            watch.lap("record")
+            reached = rows["distance"][k] <= TOUCH_DISTANCE
+            wheels.run_to_frame(k + 1)
+            rows["wheel_left"][k], rows["wheel_right"][k] = wheels.speeds
+            watch.lap("physics")
             if bar is not None:
                 bar.update(1)
-            if stop_when_reached and distance <= TOUCH_DISTANCE:
-                last = k + 1
+            if stop_when_reached and reached:
+                frames = k + 1
                 break
     finally:
         if bar is not None:
             bar.close()
-    rows = {name: values[:last] for name, values in rows.items()}
-    frames = {}
-    if record:
-        frames = dict(camera_frames=np.stack(camera_frames), top_frames=np.stack(top_frames),
-                      frame_times=np.asarray(frame_times))
-    return Episode(**rows, scenario=world.scenario, seed=world.seed, camera_hz=camera_hz,
-                   latency_frames=latency_frames, image_width=world.width, image_height=world.height,
-                   fx=world.intrinsics.fx, stage_seconds=stages, **frames)
+    return Episode(**{name: values[:frames] for name, values in rows.items()},
+                   scenario=world.scenario, seed=world.seed, camera_hz=camera_hz,
+                   latency_frames=latency_frames, image_width=world.width,
+                   image_height=world.height, fx=world.intrinsics.fx,
+                   stage_seconds=watch.seconds, **(recorder.frames() if record else {}))
+
+
+def _progress_bar(world, frames):
+    from tqdm import tqdm  # only the command line shows one
+
+    return tqdm(total=frames, unit="frame", desc=f"{world.scenario} seed {world.seed}",
+                file=sys.stderr)

@@ -1,11 +1,6 @@
-"""Watching an episode: its video and plot, and the ``q1course follow`` command that writes both.
-
-:func:`write_video` and :func:`show_video` encode the frames :func:`q1course.loop.follow`
-recorded (``record=True``) as H.264 with imageio-ffmpeg's ffmpeg (pip only, no system ffmpeg);
-:func:`plot_episode` draws distance, pixel error and commands against time. :func:`main` is
-``q1course follow``: one episode from the command line, with a progress bar.
-
-Built on :mod:`q1course.loop`; the loop knows nothing of this module.
+"""Watching an episode: the frames :func:`q1course.loop.follow` records, their video (H.264
+through imageio-ffmpeg's ffmpeg, no system ffmpeg), the episode's plot, and the
+``q1course follow`` command that writes both.
 """
 
 import argparse
@@ -13,11 +8,99 @@ import math
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from q1course import sim
+from q1course import sim, vision
 from q1course.controller import article_controller
 from q1course.loop import follow
+
+
+# --- recording ------------------------------------------------------------------------------
+_TOP_VIEW_MAX = 640  # the largest top view World.render_top draws; larger ones are upscaled
+
+
+class _TopView:
+    """Draws the robot's and the ball's paths on the arena's top camera image."""
+
+    def __init__(self, world, size):
+        camera = world.model.camera("top")
+        self.size = size
+        self.height = float(world.data.cam_xpos[camera.id][2])
+        self.origin = world.data.cam_xpos[camera.id][:2].copy()
+        fovy = math.radians(float(world.model.cam_fovy[camera.id]))
+        self.focal = (size / 2) / math.tan(fovy / 2)
+        self.robot, self.ball = [], []
+
+    def pixel(self, x, y, z=0.03):
+        """Pixel (column, row) of the point ``(x, y, z)`` metres; image right = +x, up = +y."""
+        scale = self.focal / (self.height - z)
+        center = (self.size - 1) / 2
+        return (int(round(center + scale * (x - self.origin[0]))),
+                int(round(center - scale * (y - self.origin[1]))))
+
+    def draw(self, world):
+        """The top view now, ``(size, size, 3)`` BGR, with the paths so far."""
+        pose, ball = world.robot_pose(), world.ball_position()
+        self.robot.append(self.pixel(pose.x, pose.y))
+        self.ball.append(self.pixel(ball[0], ball[1]))
+        canvas = world.render_top(min(self.size, _TOP_VIEW_MAX))
+        if canvas.shape[0] != self.size:
+            canvas = cv2.resize(canvas, (self.size, self.size), interpolation=cv2.INTER_LINEAR)
+        thickness = max(1, self.size // 200)
+        for path, colour in ((self.ball, (60, 60, 220)), (self.robot, (200, 120, 30))):
+            if len(path) > 1:
+                cv2.polylines(canvas, [np.array(path, np.int32)], False, colour, thickness,
+                              cv2.LINE_AA)
+        nose = self.pixel(pose.x + 0.2 * math.cos(pose.yaw), pose.y + 0.2 * math.sin(pose.yaw))
+        cv2.line(canvas, self.robot[-1], nose, (0, 200, 0), thickness, cv2.LINE_AA)
+        return canvas
+
+
+def _camera_frame(image, target, size, t, twist):
+    frame = vision.draw_target(image, target)
+    width, height = size
+    if frame.shape[:2] != (height, width):
+        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+    scale = width / 640
+    cv2.putText(frame, f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
+                (5, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, max(0.8 * scale, 0.35),
+                (255, 255, 255), 1, cv2.LINE_AA)
+    return frame
+
+
+class Recorder:
+    """An ``on_frame`` callback for :func:`~q1course.loop.follow` that keeps video frames.
+
+    Every ``every``-th frame it keeps the robot camera with the detection drawn, ``width``
+    pixels wide (rounded down to even, as H.264 needs), and the top-down view with the paths,
+    as high as the camera frame. ``follow(record=True)`` uses one.
+    """
+
+    def __init__(self, world, every=2, width=320):
+        width -= width % 2
+        height = int(round(world.height * width / world.width))
+        self.size = (width, max(16, height - height % 2))
+        self.world, self.every = world, every
+        self.top = _TopView(world, self.size[1])
+        self.camera_frames, self.top_frames, self.frame_times = [], [], []
+        self.calls, self.start = 0, None
+
+    def __call__(self, t, image, target, command):
+        if self.start is None:
+            self.start = t
+        if self.calls % self.every == 0:
+            self.camera_frames.append(_camera_frame(image, target, self.size, t - self.start,
+                                                    command))
+            self.top_frames.append(self.top.draw(self.world))
+            self.frame_times.append(t)
+        self.calls += 1
+
+    def frames(self):
+        """``camera_frames``, ``top_frames`` (uint8 BGR stacks) and ``frame_times`` (s)."""
+        return {"camera_frames": np.stack(self.camera_frames),
+                "top_frames": np.stack(self.top_frames),
+                "frame_times": np.asarray(self.frame_times)}
 
 
 # --- video, plot ------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
-"""The closed loop (q1course.loop): kinematics against closed forms, the Episode summary against
-hand-made episodes, and seeded MuJoCo episodes against the world's ground truth; lesson 4's
-measurements (q1course.experiments) against closed forms and lesson 3; video and the command line
+"""The closed loop (q1course.loop): the Episode summary against hand-made episodes, seeded MuJoCo
+episodes against the world's ground truth, the safety and on_frame hooks; lesson 4's measurements
+(q1course.experiments) against closed forms and lesson 3; video and the command line
 (q1course.replay).
 
 Episodes run at 320x240 (about 3x cheaper to render than 640x480; the controller is scaled to
@@ -15,57 +15,7 @@ import pytest
 from q1course import analysis, experiments, loop, replay, sim, vision
 from q1course.controller import PController, Twist
 
-R, B = 0.033, 0.15  # the Q1's wheel radius and track (m), also checked against the model below
-
-
-# --- kinematics: closed forms ----------------------------------------------------------------
-def test_model_geometry_is_what_the_kinematics_tests_assume():
-    with sim.World(seed=0, width=32, height=24) as world:
-        assert world.wheel_radius == pytest.approx(R)
-        assert world.track_width == pytest.approx(B)
-
-
-def test_straight_ahead_turns_both_wheels_at_v_over_r():
-    left, right = loop.wheel_speeds(Twist(0.2, 0.0), R, B)
-    assert left == pytest.approx(0.2 / R) and right == pytest.approx(0.2 / R)
-
-
-def test_turning_in_place_turns_the_wheels_opposite():
-    left, right = loop.wheel_speeds(Twist(0.0, 1.0), R, B)  # 1 rad/s to the left
-    assert right == pytest.approx(1.0 * B / 2 / R)
-    assert left == pytest.approx(-right)
-
-
-def test_an_arc_of_radius_v_over_omega():
-    v, w = 0.1, 0.5  # radius 0.2 m: the wheels ride on radii 0.2 -+ b/2
-    left, right = loop.wheel_speeds(Twist(v, w), R, B)
-    assert left * R == pytest.approx(w * (v / w - B / 2))
-    assert right * R == pytest.approx(w * (v / w + B / 2))
-
-
-def test_the_speed_limit_scales_both_wheels_and_keeps_the_curvature():
-    twist = Twist(0.3, 1.0)  # right wheel would need (0.3 + 0.075) / 0.033 = 11.4 rad/s
-    left, right = loop.wheel_speeds(twist, R, B, max_wheel_speed=10.0)
-    assert max(abs(left), abs(right)) == pytest.approx(10.0)
-    achieved = loop.body_twist(left, right, R, B)
-    assert achieved.angular_z / achieved.linear_x == pytest.approx(twist.angular_z / twist.linear_x)
-    assert loop.wheel_speeds(Twist(0.1, 0.2), R, B, 10.0) == pytest.approx(loop.wheel_speeds(Twist(0.1, 0.2), R, B))
-
-
-def test_body_twist_inverts_wheel_speeds():
-    for v, w in [(0.2, 0.0), (0.0, -0.7), (0.05, 1.0), (-0.1, 0.3)]:
-        back = loop.body_twist(*loop.wheel_speeds(Twist(v, w), R, B), R, B)
-        assert (back.linear_x, back.angular_z) == pytest.approx((v, w))
-
-
-@pytest.mark.parametrize("args, error", [
-    ((None, R, B), TypeError), ((Twist(0.1, 0.0), 0.0, B), ValueError),
-    ((Twist(0.1, 0.0), R, -1.0), ValueError), ((Twist(math.nan, 0.0), R, B), ValueError),
-    ((Twist(0.1, 0.0), R, B, 0.0), ValueError), ((Twist(0.1, 0.0), "r", B), TypeError),
-])
-def test_kinematics_reject_bad_input(args, error):
-    with pytest.raises(error):
-        loop.wheel_speeds(*args)
+R, B = 0.033, 0.15  # the Q1's wheel radius and track (m), checked in test_kinematics.py
 
 
 def _constant(twist):
@@ -297,3 +247,100 @@ def test_cli_runs_an_episode_and_writes_video_and_plot(tmp_path, capsys):
 def test_cli_bad_arguments_get_a_clear_message(argv, message, capsys):
     assert replay.main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_wide_recording_upscales_the_top_view():
+    # Regression: record_width=1000 raised at frame 0 (the top view is rendered at most 640 px).
+    with sim.World(seed=1, width=64, height=48) as world:
+        episode = loop.follow(world, duration=0.1, record=True, record_width=1000)
+    assert episode.camera_frames.shape[1:3] == (750, 1000)
+    assert episode.top_frames.shape[1:3] == (750, 750)
+    with sim.World(seed=1, width=64, height=48) as world, pytest.raises(ValueError, match="record_width"):
+        loop.follow(world, duration=0.1, record=True, record_width=1282)
+
+
+# --- the safety and on_frame hooks -----------------------------------------------------------
+class _SpeedCap:
+    """A safety layer for the tests: caps linear_x, stops when the controller is silent, logs."""
+
+    def __init__(self, cap):
+        self.cap, self.calls, self.resets = cap, [], 0
+
+    def reset(self):
+        self.resets += 1
+
+    def step(self, command, t):
+        self.calls.append((command, t))
+        if command is None:
+            return Twist(0.0, 0.0)
+        return Twist(min(command.linear_x, self.cap), command.angular_z)
+
+
+def test_the_safety_layer_decides_what_reaches_the_wheels():
+    published = iter([Twist(0.2, 0.3), None, Twist(0.05, -0.2)] * 10)
+    safety = _SpeedCap(0.1)
+    with sim.World(seed=0, width=64, height=48) as world:
+        episode = loop.follow(world, detector=lambda image: None, duration=0.5,
+                              controller=lambda target: next(published), safety=safety)
+    assert safety.resets == 1 and len(safety.calls) == episode.frames == 15
+    # It sees the controller's own output, None included, at the frame's simulated time.
+    assert [c for c, _ in safety.calls[:3]] == [Twist(0.2, 0.3), None, Twist(0.05, -0.2)]
+    np.testing.assert_array_equal([t for _, t in safety.calls], episode.time)
+    # Its output is what the episode records and what drives the wheels (no latency here).
+    np.testing.assert_allclose(episode.linear_x[:3], [0.1, 0.0, 0.05])
+    np.testing.assert_allclose(episode.angular_z[:3], [0.3, 0.0, -0.2])
+    expected = [(v - w * B / 2) / R for v, w in zip(episode.linear_x, episode.angular_z)]
+    np.testing.assert_allclose(episode.wheel_left, expected)
+
+
+def test_without_safety_a_silent_controller_still_holds_its_command():
+    published = iter([Twist(0.2, 0.3), None, None] * 5)
+    with sim.World(seed=0, width=64, height=48) as world:
+        episode = loop.follow(world, detector=lambda image: None, duration=0.5,
+                              controller=lambda target: next(published), safety=None)
+    np.testing.assert_array_equal(episode.linear_x, 0.2)
+
+
+def test_a_safety_layer_must_return_a_twist():
+    class Broken:
+        def step(self, command, t):
+            return "stop"
+
+    with sim.World(seed=0, width=64, height=48) as world:
+        with pytest.raises(TypeError, match="safety.step must return a Twist"):
+            loop.follow(world, duration=0.1, safety=Broken())
+        with pytest.raises(TypeError, match="safety"):
+            loop.follow(world, duration=0.1, safety=lambda command, t: command)
+
+
+def test_on_frame_sees_each_frame_its_detection_and_the_command_sent():
+    seen = []
+
+    def on_frame(t, image, target, command):
+        seen.append((t, image.shape, image.dtype, target, command))
+        return "ignored"
+
+    with sim.World(seed=2, width=320, height=240) as world:
+        episode = loop.follow(world, duration=1.0, on_frame=on_frame, safety=_SpeedCap(0.1),
+                              latency_frames=2)
+    assert len(seen) == episode.frames == 30
+    np.testing.assert_array_equal([s[0] for s in seen], episode.time)
+    assert all(shape == (240, 320, 3) and dtype == np.uint8 for _, shape, dtype, _, _ in seen)
+    xs = [math.nan if s[3] is None else s[3].x for s in seen]
+    np.testing.assert_array_equal(xs, episode.target_x)
+    assert not np.isnan(episode.target_x).all()
+    # The command after safety (capped at 0.1 m/s), computed at once though applied 2 frames late.
+    np.testing.assert_array_equal([s[4].linear_x for s in seen], episode.linear_x)
+    np.testing.assert_array_equal([s[4].angular_z for s in seen], episode.angular_z)
+    assert episode.linear_x.max() <= 0.1 and episode.wheel_left[0] == 0
+
+
+def test_on_frame_gets_the_frame_the_detector_saw():
+    with sim.World(seed=3, width=64, height=48) as world:
+        images = []
+        loop.follow(world, detector=lambda image: images.append(image.copy()), duration=0.2,
+                    on_frame=lambda t, image, target, command: images.append(image.copy()))
+    for detected, observed in zip(images[::2], images[1::2]):
+        np.testing.assert_array_equal(detected, observed)
+    with sim.World(seed=3, width=64, height=48) as world, pytest.raises(TypeError, match="on_frame"):
+        loop.follow(world, duration=0.1, on_frame="print")
