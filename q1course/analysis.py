@@ -25,15 +25,15 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from q1course._checks import real_number
+from q1course._checks import integer, real_number
 from q1course.camera import Q1_CAMERA, pixel_of_bearing
 from q1course.controller import Twist
+from q1course.kinematics import wrap_angle
 from q1course.vision import Target
 
 
 def _order(pade_order):
-    if isinstance(pade_order, bool) or not isinstance(pade_order, (int, np.integer)) or pade_order < 1:
-        raise ValueError(f"pade_order must be an int >= 1 (3 is plenty below 2x crossover), got {pade_order!r}")
+    integer("pade_order", pade_order, minimum=1)
     return int(pade_order)
 
 
@@ -373,11 +373,6 @@ class HeadingRun:
     reached: bool
 
 
-def _wrap(angle):
-    """Angle in (-pi, pi]: a target exactly behind stays at +pi."""
-    return math.pi - (math.pi - angle) % (2 * math.pi)
-
-
 def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA, camera_hz=30.0,
                      delay=0.0, duration=3.0, stop_distance=0.0, ball_radius=0.04):
     """Run a controller against an ideal camera and a unicycle robot (numpy only, no MuJoCo).
@@ -420,9 +415,7 @@ def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA,
     if not callable(controller):
         raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
     bearing0 = real_number("bearing0", bearing0)
-    distance0 = float(distance0)
-    if not (distance0 > 0):
-        raise ValueError(f"distance0 must be > 0 metres (or inf), got {distance0!r}")
+    distance0 = real_number("distance0", distance0, minimum=0, strict=True, allow_inf=True)
     period = 1.0 / real_number("camera_hz", camera_hz, minimum=0, strict=True)
     delay = real_number("delay", delay, minimum=0)
     frames = int(round(real_number("duration", duration, minimum=0) / period)) + 1
@@ -463,9 +456,9 @@ def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA,
         move(t_k)
         x, y, heading = pose
         if far:
-            beta, dist = _wrap(bearing0 - heading), math.inf
+            beta, dist = wrap_angle(bearing0 - heading), math.inf
         else:
-            beta = _wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
+            beta = wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - heading)
             dist = math.hypot(goal[0] - x, goal[1] - y)
         column = pixel_of_bearing(beta, camera) if abs(beta) < math.pi / 2 else math.nan
         visible = -0.5 <= column <= camera.width - 0.5

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from q1course import _checks
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -36,14 +38,11 @@ class Intrinsics:
     @classmethod
     def from_fovy(cls, fovy_deg, width, height):
         """Intrinsics of a MuJoCo camera with vertical field of view ``fovy_deg`` (degrees)."""
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise ValueError(f"{name} must be a positive int number of pixels, got {value!r}")
-        if isinstance(fovy_deg, bool) or not (
-                isinstance(fovy_deg, (int, float, np.number)) and 0 < fovy_deg < 180):
-            raise ValueError(f"fovy_deg must be a field of view in degrees in (0, 180), got {fovy_deg!r}")
+        fovy_deg = _checks.real_number("fovy_deg", fovy_deg, minimum=0, maximum=180, strict=True)
+        width = _checks.integer("width", width, minimum=1)
+        height = _checks.integer("height", height, minimum=1)
         f = (height / 2) / math.tan(math.radians(fovy_deg) / 2)
-        return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=int(width), height=int(height))
+        return cls(fx=f, fy=f, cx=(width - 1) / 2, cy=(height - 1) / 2, width=width, height=height)
 
     @property
     def hfov(self):
@@ -68,9 +67,7 @@ Q1_CAMERA = Intrinsics.from_fovy(Q1_FOVY_DEG, 640, 480)
 
 
 def _check_intrinsics(intrinsics):
-    if not isinstance(intrinsics, Intrinsics):
-        raise TypeError(f"intrinsics must be a camera.Intrinsics (e.g. camera.Q1_CAMERA), "
-                        f"got {type(intrinsics).__name__}")
+    _checks.instance_of("intrinsics", intrinsics, Intrinsics, "a camera.Intrinsics (e.g. camera.Q1_CAMERA)")
 
 
 def _as_floats(values, name, unit):

@@ -28,7 +28,7 @@ What the article leaves open is made explicit here:
 import math
 from dataclasses import dataclass
 
-from q1course._checks import real_number
+from q1course._checks import integer, one_of, real_number
 from q1course.camera import Q1_CAMERA
 
 _LOST_BEHAVIOURS = ("search", "stop")
@@ -97,19 +97,12 @@ class PController:
                  center_tolerance=30, on_lost="search", search_rate=None, image_center_x=None,
                  stop_area=None):
         self.kp = real_number("kp", kp, minimum=0, strict=True)
-        if isinstance(image_width, bool) or not isinstance(image_width, int) and not (
-                hasattr(image_width, "__index__")):
-            raise TypeError(f"image_width must be a positive int number of pixels, got {image_width!r}")
-        if int(image_width) <= 0:
-            raise ValueError(f"image_width must be a positive int number of pixels, got {image_width!r}")
-        self.image_width = int(image_width)
+        self.image_width = integer("image_width", image_width, minimum=1)
         self.max_angular = real_number("max_angular", max_angular, minimum=0, strict=True)
         self.v_fast = real_number("v_fast", v_fast, minimum=0)
         self.v_slow = real_number("v_slow", v_slow, minimum=0)
         self.center_tolerance = real_number("center_tolerance", center_tolerance, minimum=0)
-        if on_lost not in _LOST_BEHAVIOURS:
-            raise ValueError(f"on_lost must be one of {_LOST_BEHAVIOURS}, got {on_lost!r}")
-        self.on_lost = on_lost
+        self.on_lost = one_of("on_lost", on_lost, _LOST_BEHAVIOURS)
         if search_rate is None:
             search_rate = min(0.5, self.max_angular)
         self.search_rate = real_number("search_rate", search_rate, minimum=0, strict=True)

@@ -12,6 +12,7 @@ from functools import lru_cache
 import cv2
 
 from q1course import ASSETS
+from q1course._checks import one_of
 
 IMAGES = ASSETS / "images"
 
@@ -60,9 +61,7 @@ def names():
 def ground_truth(name):
     """The :class:`GroundTruth` of test image ``name``."""
     table = _truth_table()
-    if name not in table:
-        raise ValueError(f"name must be one of the test images {list(table)}, got {name!r}")
-    return table[name]
+    return table[one_of("name", name, table)]
 
 
 def _read(path, flags):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from q1course import camera, images, vision
+from q1course import _checks, camera, images, vision
 
 
 @dataclass(frozen=True)
@@ -40,14 +40,6 @@ class MaskScores:
     false_negatives: int
 
 
-def _as_bool_mask(mask, name):
-    if not isinstance(mask, np.ndarray):
-        raise TypeError(f"{name} must be a numpy array (H, W), got {type(mask).__name__}")
-    if mask.ndim != 2 or mask.size == 0:
-        raise ValueError(f"{name} must be a non-empty 2-D mask (H, W), got shape {mask.shape}")
-    return mask != 0
-
-
 def _ratio(numerator, denominator):
     return numerator / denominator if denominator else math.nan
 
@@ -57,14 +49,15 @@ def mask_scores(predicted, truth):
 
     Parameters
     ----------
-    predicted, truth : ndarray, (H, W)
-        Binary masks of the same shape; any non-zero pixel counts as marked (0/255 or bool).
+    predicted, truth : ndarray, (H, W) uint8 or bool
+        Binary masks of the same shape; any non-zero pixel counts as marked.
 
     Returns
     -------
     MaskScores
     """
-    predicted, truth = _as_bool_mask(predicted, "predicted"), _as_bool_mask(truth, "truth")
+    predicted = _checks.mask("predicted", predicted) != 0
+    truth = _checks.mask("truth", truth) != 0
     if predicted.shape != truth.shape:
         raise ValueError(f"predicted and truth must have the same shape, got {predicted.shape} and {truth.shape}")
     tp = int(np.count_nonzero(predicted & truth))
@@ -75,11 +68,7 @@ def mask_scores(predicted, truth):
 
 
 def add_sensor_noise(bgr, sigma, seed=0, correlation_px=0.0):
-    """``bgr`` with seeded Gaussian noise of standard deviation ``sigma`` (grey levels) per channel.
-
-    A rendered image is noise-free; a real camera's is not, least of all in dim light. A real
-    camera's noise is also not independent from pixel to pixel (demosaicing and denoising smear
-    it), which ``correlation_px`` imitates by blurring the noise field.
+    """``bgr`` plus seeded Gaussian noise of standard deviation ``sigma`` grey levels per channel.
 
     Parameters
     ----------
@@ -87,28 +76,29 @@ def add_sensor_noise(bgr, sigma, seed=0, correlation_px=0.0):
     sigma : float
         Standard deviation of the noise in grey levels (0..255 scale), >= 0.
     seed : int
-        Seed of the noise, so the same call gives the same image.
+        Seed of the noise, >= 0: the same call gives the same image.
     correlation_px : float
-        Standard deviation in pixels of the Gaussian blur applied to the noise (0: independent
-        pixels); the blurred noise is rescaled to ``sigma``.
+        Standard deviation in pixels of the Gaussian blur applied to the noise field, >= 0
+        (0: independent pixels); the blurred noise is rescaled to ``sigma``.
 
     Returns
     -------
     ndarray, (H, W, 3) uint8
-        A new image (clipped to 0..255); ``sigma == 0`` returns a copy.
+        A new image, rounded to the nearest grey level and clipped to 0..255; ``sigma == 0``
+        returns a copy.
     """
-    if not isinstance(bgr, np.ndarray) or bgr.dtype != np.uint8:
-        raise TypeError(f"bgr must be a uint8 numpy array, got {type(bgr).__name__}")
-    for name, value in (("sigma", sigma), ("correlation_px", correlation_px)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
-            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    bgr = _checks.bgr_image("bgr", bgr)
+    sigma = _checks.real_number("sigma", sigma, minimum=0)
+    correlation_px = _checks.real_number("correlation_px", correlation_px, minimum=0)
+    seed = _checks.integer("seed", seed, minimum=0)
     if sigma == 0:
         return bgr.copy()
     noise = np.random.default_rng(seed).normal(0.0, 1.0, bgr.shape)
     if correlation_px > 0:
         noise = cv2.GaussianBlur(noise, (0, 0), correlation_px)
         noise /= noise.std()
-    return np.clip(bgr + sigma * noise, 0, 255).astype(np.uint8)
+    # Round, not truncate: astype alone would floor every value, a -0.5 grey-level bias.
+    return np.clip(np.rint(bgr + sigma * noise), 0, 255).astype(np.uint8)
 
 
 def segmentation_table(ranges=vision.RED, kernel_size=5, names=None, noise=0.0, seed=0, correlation_px=0.0):

@@ -14,7 +14,9 @@ import cv2
 import numpy as np
 
 from q1course import ASSETS, _gl
+from q1course._checks import integer, one_of, real_number
 from q1course.camera import Intrinsics
+from q1course.kinematics import wrap_angle
 
 _gl.choose_backend()
 import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
@@ -51,10 +53,6 @@ def _quat_of_yaw(yaw):
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
-def _wrap(angle):
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
 class World:
     """The arena with the Q1 robot and the red ball.
 
@@ -73,11 +71,9 @@ class World:
     """
 
     def __init__(self, seed=0, scenario="static", width=640, height=480):
-        if scenario not in SCENARIOS:
-            raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+        one_of("scenario", scenario, SCENARIOS)
         for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096:
-                raise ValueError(f"{name} must be an int number of pixels in 16..4096, got {value!r}")
+            integer(name, value, minimum=16, maximum=4096)
         self.scenario = scenario
         self.width, self.height = int(width), int(height)
         self.model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
@@ -138,8 +134,7 @@ class World:
     def reset(self, seed=None):
         """Start the scenario again; with ``seed`` given, a new seeded placement."""
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-                raise TypeError(f"seed must be an int, got {seed!r}")
+            integer("seed", seed)
             self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
         mujoco.mj_resetData(self.model, self.data)
@@ -193,7 +188,7 @@ class World:
         """Orange and magenta boxes beside the ball and a smaller red block behind it, all in view."""
         ball = self.ball_position()
         ball_distance = math.hypot(ball[0] - robot.x, ball[1] - robot.y)
-        ball_bearing = _wrap(math.atan2(ball[1] - robot.y, ball[0] - robot.x) - robot.yaw)
+        ball_bearing = wrap_angle(math.atan2(ball[1] - robot.y, ball[0] - robot.x) - robot.yaw)
         in_view = math.radians(26)
         # Bearings at least 8 degrees from the ball and from each other, so nothing hides the ball.
         free = [b for b in np.radians(np.arange(-24, 25, 8.0)) if abs(b - ball_bearing) > math.radians(8)]
@@ -239,8 +234,7 @@ class World:
 
     def set_lighting(self, scale):
         """Scale every light's brightness by ``scale`` (1.0 is the default lighting)."""
-        if not (isinstance(scale, (int, float, np.number)) and 0 <= scale <= 3):
-            raise ValueError(f"scale must be a number in [0, 3], got {scale!r}")
+        real_number("scale", scale, minimum=0, maximum=3)
         diffuse, ambient, head = self._light_defaults
         self.model.light_diffuse[:] = np.clip(diffuse * scale, 0, 1)
         self.model.vis.headlight.ambient[:] = np.clip(ambient * scale, 0, 1)
@@ -279,16 +273,14 @@ class World:
         limit = self.max_wheel_speed
         commanded = []
         for name, value in (("left", left), ("right", right)):
-            if not np.isfinite(value):
-                raise ValueError(f"{name} wheel speed must be a finite number of rad/s, got {value!r}")
+            real_number(f"{name} wheel speed (rad/s)", value)
             commanded.append(float(np.clip(value, -limit, limit)))
         self.data.ctrl[list(self._motors)] = commanded
         return tuple(commanded)
 
     def step(self, duration):
         """Advance the physics by ``duration`` seconds (whole steps, at least one)."""
-        if not (isinstance(duration, (int, float, np.number)) and np.isfinite(duration) and duration >= 0):
-            raise ValueError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
+        real_number("duration", duration, minimum=0)
         steps = max(1, round(duration / self.timestep))
         if self._path is None:
             mujoco.mj_step(self.model, self.data, nstep=steps)
@@ -325,8 +317,7 @@ class World:
 
     def render_top(self, size=320):
         """A top-down view of the whole arena, ``(size, size, 3)`` uint8 BGR."""
-        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 16 <= size <= 640:
-            raise ValueError(f"size must be an int number of pixels in 16..640, got {size!r}")
+        integer("size", size, minimum=16, maximum=640)
         renderer = self._renderer(int(size), int(size))
         renderer.update_scene(self.data, camera=_TOP_CAMERA)
         return cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR)

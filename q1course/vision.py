@@ -12,6 +12,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from q1course import _checks
+
 
 class HSVRange(NamedTuple):
     """An inclusive OpenCV HSV box: hue 0..179, saturation and value 0..255."""
@@ -41,34 +43,6 @@ class Target:
     area: float
 
 
-def _check_bgr(image, name="bgr"):
-    """Return ``image`` as an 8-bit, 3-channel, C-contiguous array or raise a clear error."""
-    if not isinstance(image, np.ndarray):
-        raise TypeError(f"{name} must be a numpy array (H, W, 3) of uint8, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise TypeError(f"{name} must have dtype uint8 (0..255 per channel), got {image.dtype}")
-    if image.ndim != 3 or image.shape[2] != 3:
-        hint = " (a grayscale image; colour detection needs BGR)" if image.ndim == 2 else ""
-        raise ValueError(f"{name} must have shape (H, W, 3) in BGR order, got {image.shape}{hint}")
-    if image.shape[0] == 0 or image.shape[1] == 0:
-        raise ValueError(f"{name} is empty: shape {image.shape}")
-    return np.ascontiguousarray(image)
-
-
-def _check_mask(mask, name="mask"):
-    if not isinstance(mask, np.ndarray):
-        raise TypeError(f"{name} must be a numpy array (H, W) of uint8, got {type(mask).__name__}")
-    if mask.dtype == np.bool_:
-        mask = mask.astype(np.uint8) * 255
-    if mask.dtype != np.uint8:
-        raise TypeError(f"{name} must have dtype uint8 (0 or 255) or bool, got {mask.dtype}")
-    if mask.ndim != 2:
-        raise ValueError(f"{name} must have shape (H, W), got {mask.shape}")
-    if mask.size == 0:
-        raise ValueError(f"{name} is empty: shape {mask.shape}")
-    return np.ascontiguousarray(mask)
-
-
 def _check_ranges(ranges):
     if ranges is RED:  # the default, already valid: skip the per-frame re-checking
         return RED
@@ -88,20 +62,11 @@ def _check_ranges(ranges):
     return tuple(boxes)
 
 
-def _check_min_area(min_area):
-    if isinstance(min_area, bool) or not isinstance(min_area, (int, float, np.integer, np.floating)):
-        raise TypeError(f"min_area must be a number of pixels >= 0, got {min_area!r}")
-    if not np.isfinite(min_area) or min_area < 0:
-        raise ValueError(f"min_area must be a finite number of pixels >= 0, got {min_area!r}")
-    return float(min_area)
-
-
 def _check_kernel_size(kernel_size):
-    if isinstance(kernel_size, bool) or not isinstance(kernel_size, (int, np.integer)):
-        raise TypeError(f"kernel_size must be an odd positive int, got {kernel_size!r}")
-    if kernel_size <= 0 or kernel_size % 2 == 0:
+    kernel_size = _checks.integer("kernel_size", kernel_size, minimum=1)
+    if kernel_size % 2 == 0:
         raise ValueError(f"kernel_size must be an odd positive int (e.g. 5), got {kernel_size}")
-    return int(kernel_size)
+    return kernel_size
 
 
 def hsv_mask(bgr, ranges=RED):
@@ -119,7 +84,7 @@ def hsv_mask(bgr, ranges=RED):
     ndarray, (H, W) uint8
         255 where the colour matches, 0 elsewhere.
     """
-    return _hsv_mask(_check_bgr(bgr), _check_ranges(ranges))
+    return _hsv_mask(_checks.bgr_image("bgr", bgr), _check_ranges(ranges))
 
 
 def _hsv_mask(bgr, boxes):
@@ -174,7 +139,9 @@ def clean_mask(mask, kernel_size=5):
     -------
     ndarray, (H, W) uint8 of 0/255
     """
-    return _clean_mask(_check_mask(mask), _check_kernel_size(kernel_size))
+    # Any non-zero pixel is set: make it 255 first, so a 0/1 mask comes back 0/255 too.
+    binary = cv2.compare(_checks.mask("mask", mask), 0, cv2.CMP_NE)
+    return _clean_mask(binary, _check_kernel_size(kernel_size))
 
 
 def _clean_mask(mask, kernel_size):
@@ -197,7 +164,7 @@ def largest_blob(mask, min_area=0.0):
     ndarray (N, 1, 2) int32 or None
         The contour's points (column, row) in pixels, as OpenCV returns them.
     """
-    return _largest_blob(_check_mask(mask), _check_min_area(min_area))[0]
+    return _largest_blob(_checks.mask("mask", mask), _checks.real_number("min_area", min_area, minimum=0))[0]
 
 
 def _largest_blob(mask, min_area):
@@ -242,9 +209,9 @@ def find_target(bgr, ranges=RED, kernel_size=5, min_area=0.0):
     Target or None
         Centroid (pixels) and area (pixels) of the largest blob, ``None`` when nothing is found.
     """
-    min_area = _check_min_area(min_area)
+    min_area = _checks.real_number("min_area", min_area, minimum=0)
     kernel_size = _check_kernel_size(kernel_size)
-    mask = _clean_mask(_hsv_mask(_check_bgr(bgr), _check_ranges(ranges)), kernel_size)
+    mask = _clean_mask(_hsv_mask(_checks.bgr_image("bgr", bgr), _check_ranges(ranges)), kernel_size)
     contour, area = _largest_blob(mask, min_area)
     if contour is None:
         return None
@@ -270,7 +237,7 @@ def draw_target(bgr, target):
     ndarray, (H, W, 3) uint8
         The annotated copy.
     """
-    canvas = _check_bgr(bgr).copy()
+    canvas = _checks.bgr_image("bgr", bgr).copy()
     if target is not None and not (hasattr(target, "x") and hasattr(target, "y")):
         raise TypeError(f"target must be a Target (with x, y in pixels) or None, got {type(target).__name__}")
     scale = max(canvas.shape[1] / 640, 0.4)

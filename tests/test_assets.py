@@ -65,5 +65,5 @@ def test_scenes_are_what_their_names_say():
 
 
 def test_unknown_image_names_are_refused():
-    with pytest.raises(ValueError, match="name must be one of the test images"):
+    with pytest.raises(ValueError, match="name must be one of"):
         images.load("banana")

@@ -77,11 +77,19 @@ def test_bearing_depends_on_the_resolution_through_the_intrinsics():
 # --- bad input ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("fovy, width, height, name", [
     (0, 640, 480, "fovy_deg"), (180, 640, 480, "fovy_deg"), (-10, 640, 480, "fovy_deg"),
-    (float("nan"), 640, 480, "fovy_deg"), ("48.8", 640, 480, "fovy_deg"), (True, 640, 480, "fovy_deg"),
-    (48.8, 0, 480, "width"), (48.8, 640.0, 480, "width"), (48.8, 640, -1, "height"), (48.8, 640, None, "height"),
+    (float("nan"), 640, 480, "fovy_deg"), (48.8, 0, 480, "width"), (48.8, 640, -1, "height"),
 ])
-def test_bad_intrinsics_arguments_are_named(fovy, width, height, name):
+def test_bad_intrinsics_values_are_named(fovy, width, height, name):
     with pytest.raises(ValueError, match=name):
+        Intrinsics.from_fovy(fovy, width, height)
+
+
+@pytest.mark.parametrize("fovy, width, height, name", [
+    ("48.8", 640, 480, "fovy_deg"), (True, 640, 480, "fovy_deg"), (48.8, 640.0, 480, "width"),
+    (48.8, 640, None, "height"),
+])
+def test_intrinsics_arguments_of_the_wrong_type_are_named(fovy, width, height, name):
+    with pytest.raises(TypeError, match=name):
         Intrinsics.from_fovy(fovy, width, height)
 
 

@@ -37,30 +37,70 @@ def test_mask_scores_of_perfect_and_empty_masks():
 
 def test_mask_scores_reject_bad_masks():
     with pytest.raises(ValueError, match="same shape"):
-        metrics.mask_scores(np.zeros((4, 4)), np.zeros((4, 5)))
+        metrics.mask_scores(np.zeros((4, 4), bool), np.zeros((4, 5), bool))
     with pytest.raises(TypeError, match="predicted"):
-        metrics.mask_scores([[0, 1]], np.zeros((1, 2)))
+        metrics.mask_scores([[0, 1]], np.zeros((1, 2), bool))
+    with pytest.raises(TypeError, match="predicted"):
+        metrics.mask_scores(np.zeros((4, 4)), np.zeros((4, 4), bool))  # float64: not a mask
     with pytest.raises(ValueError, match="truth"):
-        metrics.mask_scores(np.zeros((4, 4)), np.zeros((4, 4, 3)))
+        metrics.mask_scores(np.zeros((4, 4), bool), np.zeros((4, 4, 3), np.uint8))
 
 
-def test_segmentation_table_covers_every_image_and_matches_mask_scores():
+# --- the tables, on hand-built test images whose counts are known by construction --------------
+RED_BGR, GREY_BGR = (0, 0, 255), (128, 128, 128)
+
+
+@pytest.fixture
+def hand_built_images(monkeypatch):
+    """Two 100x160 scenes in place of the course's test images.
+
+    "square": a red 20x20 square at rows 40..59, columns 50..69, plus a red 2x2 speck (removed by
+    the 5x5 opening), while the true ball is the 20x20 square 5 columns to the right. So the
+    colour threshold marks 404 pixels, the cleaned mask 400; 300 are ball (TP), 100 not (FP) and
+    100 ball pixels are missed (FN): precision = recall = 0.75, IoU = 300/500 = 0.6. The detected
+    centroid is (59.5, 49.5), the true one (64.5, 49.5): 5 px apart.
+    "empty": grey, no ball.
+    """
+    image = np.full((100, 160, 3), GREY_BGR, np.uint8)
+    image[40:60, 50:70] = RED_BGR
+    image[5:7, 5:7] = RED_BGR
+    truth = np.zeros((100, 160), np.uint8)
+    truth[40:60, 55:75] = 255
+    scenes = {"square": (image, truth, images.GroundTruth("", True, 400, 64.5, 49.5, 0.1, 2.0, 1.0)),
+              "empty": (np.full((100, 160, 3), GREY_BGR, np.uint8), np.zeros((100, 160), np.uint8),
+                        images.GroundTruth("", False, 0, None, None, -0.2, 3.0, 0.5))}
+    monkeypatch.setattr(images, "names", lambda: list(scenes))
+    monkeypatch.setattr(images, "load", lambda name: scenes[name][0].copy())
+    monkeypatch.setattr(images, "load_mask", lambda name: scenes[name][1].copy())
+    monkeypatch.setattr(images, "ground_truth", lambda name: scenes[name][2])
+
+
+def test_segmentation_table_counts_pixels_of_hand_built_scenes(hand_built_images):
+    square, empty = metrics.segmentation_table()
+    assert square == {"image": "square", "lighting": 1.0, "raw_px": 404, "marked_px": 400,
+                      "ball_px": 400, "precision": 0.75, "recall": 0.75, "iou": 0.6}
+    assert (empty["raw_px"], empty["marked_px"], empty["ball_px"], empty["lighting"]) == (0, 0, 0, 0.5)
+    assert all(math.isnan(empty[key]) for key in ("precision", "recall", "iou"))
+
+
+def test_centroid_table_of_hand_built_scenes(hand_built_images):
+    square, empty = metrics.centroid_table()
+    assert (square["found_x"], square["found_y"]) == (59.5, 49.5)
+    assert (square["true_x"], square["true_y"]) == (64.5, 49.5)
+    assert square["error_px"] == pytest.approx(5.0)
+    assert square["true_bearing_deg"] == pytest.approx(math.degrees(0.1))
+    # Column 59.5 on the Q1's 640x480 camera: fx = 240 / tan(24.4 deg), axis at column 319.5.
+    fx = 240 / math.tan(math.radians(48.8 / 2))
+    assert square["bearing_deg"] == pytest.approx(math.degrees(math.atan(260 / fx)))
+    assert math.isnan(empty["found_x"]) and math.isnan(empty["error_px"]) and math.isnan(empty["true_x"])
+    assert math.isnan(empty["bearing_deg"]) and empty["true_bearing_deg"] == pytest.approx(math.degrees(-0.2))
+
+
+def test_tables_cover_the_course_images():
     rows = metrics.segmentation_table()
     assert [row["image"] for row in rows] == images.names()
-    for row in rows:
-        assert row["ball_px"] == images.ground_truth(row["image"]).area_px
-        if row["marked_px"] and row["ball_px"]:
-            assert row["iou"] <= min(row["precision"], row["recall"])
-
-
-def test_centroid_table_errors_are_distances_to_the_truth():
-    for row in metrics.centroid_table():
-        truth = images.ground_truth(row["image"])
-        if truth.ball_visible and not math.isnan(row["found_x"]):
-            assert row["error_px"] == pytest.approx(math.hypot(row["found_x"] - truth.centroid_x,
-                                                               row["found_y"] - truth.centroid_y))
-        else:
-            assert math.isnan(row["error_px"])
+    assert [row["ball_px"] for row in rows] == [images.ground_truth(n).area_px for n in images.names()]
+    assert [row["image"] for row in metrics.centroid_table()] == images.names()
 
 
 def test_print_table_aligns_and_prints_nan_as_dash(capsys):
@@ -101,10 +141,31 @@ def test_sensor_noise_has_the_asked_spread_and_is_seeded():
     assert not np.array_equal(noisy, metrics.add_sensor_noise(grey, 8.0, seed=4))
     clean = metrics.add_sensor_noise(grey, 0)
     assert np.array_equal(clean, grey) and clean is not grey
+
+
+def test_sensor_noise_rounds_to_the_nearest_grey_level():
+    # Regression: values were truncated, a -0.5 grey-level bias. Zero-mean noise keeps the mean
+    # (its standard error here is 8 / sqrt(120000) = 0.023), and noise far below half a grey
+    # level (sigma 0.1: |noise| > 0.5 is a 5-sigma event) changes no pixel at all.
+    grey = np.full((200, 200, 3), 128, np.uint8)
+    assert metrics.add_sensor_noise(grey, 8.0, seed=3).mean() == pytest.approx(128, abs=0.1)
+    np.testing.assert_array_equal(metrics.add_sensor_noise(grey, 0.1, seed=0), grey)
+
+
+def test_sensor_noise_takes_numpy_scalars_and_names_bad_arguments():
+    grey = np.full((20, 20, 3), 100, np.uint8)
+    expected = metrics.add_sensor_noise(grey, 8.0, seed=1, correlation_px=1.0)
+    np.testing.assert_array_equal(
+        metrics.add_sensor_noise(grey, np.float32(8.0), seed=np.int64(1), correlation_px=np.float32(1.0)),
+        expected)
     with pytest.raises(ValueError, match="sigma"):
         metrics.add_sensor_noise(grey, -1)
+    with pytest.raises(TypeError, match="sigma"):
+        metrics.add_sensor_noise(grey, "8")
     with pytest.raises(ValueError, match="correlation_px"):
         metrics.add_sensor_noise(grey, 1, correlation_px=float("nan"))
+    with pytest.raises(TypeError, match="bgr"):
+        metrics.add_sensor_noise(grey.astype(float), 1)
 
 
 def test_correlated_noise_keeps_its_spread_and_varies_smoothly():

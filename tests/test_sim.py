@@ -171,7 +171,7 @@ def test_dimming_the_light_darkens_the_floor(world):
 
 @pytest.mark.parametrize(
     "kwargs, message",
-    [({"scenario": "flying"}, "scenario must be one of"), ({"width": 0}, "width"), ({"height": 64.5}, "height")],
+    [({"scenario": "flying"}, "scenario must be one of"), ({"width": 0}, "width"), ({"height": 5000}, "height")],
 )
 def test_bad_world_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):

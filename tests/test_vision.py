@@ -177,20 +177,29 @@ def test_clean_mask_accepts_bool_masks():
     np.testing.assert_array_equal(vision.clean_mask(mask), mask.astype(np.uint8) * 255)
 
 
+def test_clean_mask_returns_0_255_for_a_0_1_mask():
+    # Regression: a 0/1 mask came back 0/1 although the docstring promises 0/255.
+    mask = np.zeros((40, 40), np.uint8)
+    mask[5:25, 8:30] = 1
+    mask[33, 33] = 1  # a speck, opened away
+    cleaned = vision.clean_mask(mask)
+    expected = np.zeros_like(mask)
+    expected[5:25, 8:30] = 255
+    np.testing.assert_array_equal(cleaned, expected)
+    np.testing.assert_array_equal(vision.clean_mask(mask * 7), expected)  # any non-zero is set
+
+
 def test_clean_mask_is_open_then_close_in_that_order():
-    # A 1-px line next to two squares 3 px apart. Open (first) deletes the line, close (second)
-    # bridges the gap. Closing first would leave the line, since a 5x5 close keeps a line that
-    # opening then trims only where it is thinner than the kernel... so compare both orders.
+    # Two 12x12 squares 3 px apart and a 1-px line 4 px below them. Open (first) deletes the line,
+    # then close bridges the gap: exactly the rectangle rows 10..21, columns 10..36. Closing first
+    # would glue the line to the squares (4 px < 5), and opening would then keep the bridge.
     mask = np.zeros((40, 60), np.uint8)
     mask[10:22, 10:22] = 255
     mask[10:22, 25:37] = 255
-    mask[26, 5:55] = 255                  # 4 px below the squares: close-first would glue it on
-    cleaned = vision.clean_mask(mask)
-    assert not cleaned[26].any()          # open removed the line
-    assert cleaned[15, 22:25].all()       # close bridged the gap
-    kernel = np.ones((5, 5), np.uint8)
-    close_first = cv2.morphologyEx(cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel), cv2.MORPH_OPEN, kernel)
-    assert close_first[22:27, 10:37].any()  # the other order grows the squares down to the line
+    mask[26, 5:55] = 255
+    expected = np.zeros_like(mask)
+    expected[10:22, 10:37] = 255
+    np.testing.assert_array_equal(vision.clean_mask(mask), expected)
 
 
 def test_largest_blob_and_centroid_of_a_drawn_disc():
@@ -302,17 +311,22 @@ def test_dim_light_puts_the_ball_below_the_articles_value_threshold(name):
         _centroid_tolerance(truth["distance_m"])
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if GROUND_TRUTH[n]["area_px"] > 0])
+@pytest.mark.parametrize("name", LIT)
 def test_red_mask_is_precise_on_the_assets(name):
-    # Whatever the lighting, what the cleaned red mask marks is (almost all) ball: distractors of
-    # other hues stay out. The smaller red block of "second_red" is red, so it counts against.
+    # In normal light, what the cleaned red mask marks is (almost all) ball: distractors of other
+    # hues stay out. The smaller red block of "second_red" is red, so it counts against. (In dim
+    # light the mask is empty: see the test above.)
     mask = vision.clean_mask(vision.hsv_mask(load(name))) > 0
     truth = load_mask(name)
-    if not mask.any():
-        return
+    assert mask.any()
     precision = (mask & truth).sum() / mask.sum()
     floor = 0.85 if name == "second_red" else 0.97
     assert precision >= floor
+
+
+@pytest.mark.parametrize("name", DIM)
+def test_red_mask_is_empty_in_dim_light(name):
+    assert not vision.clean_mask(vision.hsv_mask(load(name))).any()
 
 
 # --- views and layouts ----------------------------------------------------------------------------
