@@ -7,7 +7,13 @@ INSTALLED := $(VENV)/.installed
 LAB_ARGS ?= $(if $(filter 0,$(shell id -u)),--allow-root)
 NBVAL := --nbval --nbval-current-env --nbval-cell-timeout=900 --nbval-sanitize-with tests/nbval_sanitize.cfg
 
-.PHONY: lab test unit notebooks doctor system-libs exercises bench clean
+# JupyterLab's defaults for everyone using this venv: no "get notified about Jupyter news?"
+# pop-up over the first lesson, no update checks.
+LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.json
+# Everything ruff lints and formats (pyproject.toml holds its settings).
+LINTED := q1course tests benchmarks assets
+
+.PHONY: lab test lint unit notebooks doctor system-libs exercises bench clean
 
 $(INSTALLED): environment.txt pyproject.toml
 	@# Debian's python3 comes without venv's pip bootstrap (package python3-venv): install it, try again.
@@ -43,9 +49,17 @@ system-libs:
 doctor: $(INSTALLED) system-libs
 	$(PY) -m q1course doctor
 
-lab: doctor
+$(LAB_SETTINGS): assets/jupyterlab/overrides.json $(INSTALLED)
+	mkdir -p $(dir $@)
+	cp $< $@
+
+lab: doctor $(LAB_SETTINGS)
 	@# root_dir: the file browser shows the whole course (exercises/ too), not just notebooks/.
 	$(VENV)/bin/jupyter lab $(LAB_ARGS) --ServerApp.root_dir=$(CURDIR) notebooks/00_welcome.ipynb
+
+lint: $(INSTALLED)
+	$(VENV)/bin/ruff check $(LINTED)
+	$(VENV)/bin/ruff format --check $(LINTED)
 
 unit: doctor
 	$(PY) -m pytest -n 2 tests
@@ -53,7 +67,7 @@ unit: doctor
 notebooks: doctor
 	$(PY) -m pytest -n 2 --dist loadfile $(NBVAL) notebooks solutions -p no:cacheprovider
 
-test: unit notebooks
+test: lint unit notebooks
 
 exercises: $(INSTALLED)
 	$(PY) -m q1course exercises

@@ -1,4 +1,4 @@
-"""The article's ``color_detector`` callback body, written plainly: the baseline benchmarks compare to.
+"""The article's ``color_detector`` callback body, written plainly: the benchmarks' baseline.
 
 Not a benchmark itself; ``bench_*.py`` import it (the script's folder is on ``sys.path``).
 """

@@ -23,10 +23,10 @@ import argparse
 import statistics
 import time
 
+import article
 import cv2
 import numpy as np
 
-import article
 from q1course import loop, sim
 
 mujoco = sim.mujoco  # imported by q1course.sim after it chose the GL backend
@@ -39,7 +39,7 @@ def plain_detector(rgb):
 
 
 def plain_loop(world, seconds, camera_hz=30.0):
-    """Render + detect + P control + mj_step with no package code in the loop; returns stage seconds."""
+    """Render + detect + P control + mj_step, no package code in the loop; returns stage seconds."""
     model, data = world.model, world.data
     renderer = mujoco.Renderer(model, world.height, world.width)
     try:
@@ -109,38 +109,59 @@ def measure(width, height, seconds, repeats, offsamples=None, seed=3):
                 cpu = time.process_time()
                 stages = (plain_loop if name == "plain" else course_loop)(world, seconds)
                 cpu = time.process_time() - cpu
-            runs[name].append(dict({key: value / frames for key, value in stages.items()}, cpu=cpu / frames))
+            runs[name].append(
+                dict({key: value / frames for key, value in stages.items()}, cpu=cpu / frames)
+            )
     fastest = {}
     for name, per_run in runs.items():
         totals = [sum(value for key, value in run.items() if key != "cpu") for run in per_run]
-        fastest[name] = dict(per_run[totals.index(min(totals))], total=min(totals),
-                             cpu=statistics.median(run["cpu"] for run in per_run))
+        fastest[name] = dict(
+            per_run[totals.index(min(totals))],
+            total=min(totals),
+            cpu=statistics.median(run["cpu"] for run in per_run),
+        )
     return fastest
 
 
 def report(label, width, height, result, camera_hz=30.0):
     print(f"\n{label}: {width}x{height}")
-    print(f"  {'loop':7s} {'real-time x':>11s} {'frame ms':>9s}  " + "  ".join(f"{s:>11s}" for s in STAGES))
+    print(
+        f"  {'loop':7s} {'real-time x':>11s} {'frame ms':>9s}  "
+        + "  ".join(f"{s:>11s}" for s in STAGES)
+    )
     for name in ("course", "plain"):
         stages = result[name]
         rtf = 1.0 / (camera_hz * stages["total"])
-        print(f"  {name:7s} {rtf:11.2f} {1000 * stages['total']:9.2f}  "
-              + "  ".join(f"{1000 * stages.get(s, 0.0):8.2f} ms" for s in STAGES))
+        print(
+            f"  {name:7s} {rtf:11.2f} {1000 * stages['total']:9.2f}  "
+            + "  ".join(f"{1000 * stages.get(s, 0.0):8.2f} ms" for s in STAGES)
+        )
     ratio = result["course"]["total"] / result["plain"]["total"]
     cpu_ratio = result["course"]["cpu"] / result["plain"]["cpu"]
-    print(f"  overhead course / plain: wall time {ratio:.3f} (fastest runs), CPU time {cpu_ratio:.3f} "
-          f"(medians; CPU ms per frame {1000 * result['course']['cpu']:.2f} vs {1000 * result['plain']['cpu']:.2f})"
-          f" — target <= 1.15")
+    print(
+        f"  overhead course / plain: wall time {ratio:.3f} (fastest runs), "
+        f"CPU time {cpu_ratio:.3f} (medians; CPU ms per frame "
+        f"{1000 * result['course']['cpu']:.2f} vs {1000 * result['plain']['cpu']:.2f})"
+        f" — target <= 1.15"
+    )
     return ratio
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="two 2 s repetitions per loop and size")
+    parser.add_argument(
+        "--quick", action="store_true", help="two 2 s repetitions per loop and size"
+    )
     args = parser.parse_args()
     seconds, repeats = (2.0, 2) if args.quick else (2.0, 9)
-    print(f"each run: {seconds:g} simulated s at 30 Hz, static scenario seed 3; fastest of {repeats} runs per loop")
-    for offsamples, label in ((None, "as shipped (offsamples = 0, no MSAA)"), (4, "offsamples = 4 (MSAA 4x)")):
+    print(
+        f"each run: {seconds:g} simulated s at 30 Hz, static scenario seed 3; "
+        f"fastest of {repeats} runs per loop"
+    )
+    for offsamples, label in (
+        (None, "as shipped (offsamples = 0, no MSAA)"),
+        (4, "offsamples = 4 (MSAA 4x)"),
+    ):
         for width, height in ((640, 480), (320, 240)):
             report(label, width, height, measure(width, height, seconds, repeats, offsamples))
 

@@ -13,16 +13,14 @@ Run: ``.venv/bin/python benchmarks/bench_vision.py`` (add ``--quick`` for fewer 
 """
 
 import argparse
-import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
+import article
 import cv2
 import numpy as np
 
-import article
 from q1course import ASSETS, vision
 
 article_detector = article.detector
@@ -60,7 +58,11 @@ def bench_detector(repeats):
         for _, image in frames:
             # Alternate which goes first: the second call finds the image already in the CPU's
             # cache, which is worth several percent at this size.
-            pair = (vision.find_target, article_detector) if repeat % 2 else (article_detector, vision.find_target)
+            pair = (
+                (vision.find_target, article_detector)
+                if repeat % 2
+                else (article_detector, vision.find_target)
+            )
             times = []
             for function in pair:
                 start = time.perf_counter()
@@ -81,8 +83,10 @@ def bench_detector(repeats):
 
     def plain_mask(image):
         hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
-        return cv2.bitwise_or(cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255])),
-                              cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255])))
+        return cv2.bitwise_or(
+            cv2.inRange(hsv, np.array([0, 100, 100]), np.array([10, 255, 255])),
+            cv2.inRange(hsv, np.array([160, 100, 100]), np.array([179, 255, 255])),
+        )
 
     def our_mask(image):
         return vision._hsv_mask(image, boxes)
@@ -102,17 +106,23 @@ def bench_detector(repeats):
             vision._check_kernel_size(5), vision._check_min_area(0.0)
             checks.append(time.perf_counter() - start)
     ours_ms, plain_ms = _median_ms(ours), _median_ms(plain)
-    print(f"detector at 640x480, {len(frames)} frame(s) x {repeats} repeats, "
-          f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread(s)")
+    print(
+        f"detector at 640x480, {len(frames)} frame(s) x {repeats} repeats, "
+        f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread(s)"
+    )
     print(f"  vision.find_target      median {ours_ms:7.3f} ms")
     print(f"  article's plain pipeline median {plain_ms:7.3f} ms")
     print(f"  ratio find_target / plain   {ours_ms / plain_ms:.3f}  (must be <= 1.0)")
     mask_ours, mask_plain = _median_ms(hsv_ours), _median_ms(hsv_plain)
-    print(f"  colour mask alone: {mask_ours:.3f} ms (one inRange, minus the hue gap) vs "
-          f"{mask_plain:.3f} ms (two inRange + OR), ratio {mask_ours / mask_plain:.3f}")
+    print(
+        f"  colour mask alone: {mask_ours:.3f} ms (one inRange, minus the hue gap) vs "
+        f"{mask_plain:.3f} ms (two inRange + OR), ratio {mask_ours / mask_plain:.3f}"
+    )
     print(f"  input checks: {1e3 * _median_ms(checks):.1f} us per call")
-    print(f"  same centroid as the article on {len(frames) - len(mismatches)}/{len(frames)} frames"
-          + (f"; differs on {mismatches}" if mismatches else ""))
+    print(
+        f"  same centroid as the article on {len(frames) - len(mismatches)}/{len(frames)} frames"
+        + (f"; differs on {mismatches}" if mismatches else "")
+    )
     return ours_ms / plain_ms
 
 
@@ -133,11 +143,17 @@ def bench_render(repeats):
                 samples.append(time.perf_counter() - t0)
         figures[(width, height)] = _median_ms(samples)
     import os
-    print(f"camera render via sim.World (MUJOCO_GL={os.environ.get('MUJOCO_GL')}), {repeats} frames each")
+
+    print(
+        f"camera render via sim.World (MUJOCO_GL={os.environ.get('MUJOCO_GL')}), "
+        f"{repeats} frames each"
+    )
     for (width, height), ms in figures.items():
         print(f"  {width}x{height}  median {ms:7.2f} ms")
-    print(f"  ratio 640x480 / 320x240     {figures[(640, 480)] / figures[(320, 240)]:.2f}"
-          f"  (pixel ratio 4.00)")
+    print(
+        f"  ratio 640x480 / 320x240     {figures[(640, 480)] / figures[(320, 240)]:.2f}"
+        f"  (pixel ratio 4.00)"
+    )
     return figures
 
 
@@ -146,7 +162,10 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = parser.parse_args(argv)
     ratio = bench_detector(60 if args.quick else 400)
-    print(f"target find_target / plain <= 1.0: {'met' if ratio <= 1.0 else 'missed'} (figures, not a test)")
+    print(
+        f"target find_target / plain <= 1.0: {'met' if ratio <= 1.0 else 'missed'} "
+        "(figures, not a test)"
+    )
     bench_render(10 if args.quick else 50)
     return 0
 

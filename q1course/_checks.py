@@ -19,7 +19,9 @@ def _bounds(minimum, maximum, strict):
 
 def _out_of(value, minimum, maximum, strict):
     if strict:
-        return (minimum is not None and value <= minimum) or (maximum is not None and value >= maximum)
+        return (minimum is not None and value <= minimum) or (
+            maximum is not None and value >= maximum
+        )
     return (minimum is not None and value < minimum) or (maximum is not None and value > maximum)
 
 
@@ -76,7 +78,9 @@ def function(name, value, expected):
 def bgr_image(name, value):
     """``value`` as a C-contiguous uint8 array of shape (H, W, 3), H and W > 0."""
     if not isinstance(value, np.ndarray):
-        raise TypeError(f"{name} must be a numpy array (H, W, 3) of uint8, got {type(value).__name__}")
+        raise TypeError(
+            f"{name} must be a numpy array (H, W, 3) of uint8, got {type(value).__name__}"
+        )
     if value.dtype != np.uint8:
         raise TypeError(f"{name} must have dtype uint8 (0..255 per channel), got {value.dtype}")
     if value.ndim != 3 or value.shape[2] != 3:

@@ -51,8 +51,9 @@ def choose_backend():
         return chosen
     if "mujoco" in sys.modules and not (sys.platform in ("darwin", "win32") or _has_display()):
         raise RenderingUnavailable(
-            "mujoco was imported before q1course could choose its OpenGL backend, so it will try a display "
-            "that this machine does not have. Import q1course.sim before mujoco, or set MUJOCO_GL=egl "
+            "mujoco was imported before q1course could choose its OpenGL backend, so it will try "
+            "a display that this machine does not have. Import q1course.sim before mujoco, or set "
+            "MUJOCO_GL=egl "
             "in the environment before starting Python."
         )
     if sys.platform in ("darwin", "win32") or _has_display():
@@ -63,7 +64,8 @@ def choose_backend():
         chosen = "osmesa"
     else:
         raise RenderingUnavailable(
-            "MuJoCo cannot render here: there is no display and neither EGL (with libOpenGL) nor OSMesa "
+            "MuJoCo cannot render here: there is no display and neither EGL (with libOpenGL) "
+            "nor OSMesa "
             "was found. "
             f"On Debian/Ubuntu install them with: sudo apt-get install {DEBIAN_PACKAGES} "
             "(or set MUJOCO_GL yourself)."

@@ -67,7 +67,9 @@ Q1_CAMERA = Intrinsics.from_fovy(Q1_FOVY_DEG, 640, 480)
 
 
 def _check_intrinsics(intrinsics):
-    _checks.instance_of("intrinsics", intrinsics, Intrinsics, "a camera.Intrinsics (e.g. camera.Q1_CAMERA)")
+    _checks.instance_of(
+        "intrinsics", intrinsics, Intrinsics, "a camera.Intrinsics (e.g. camera.Q1_CAMERA)"
+    )
 
 
 def _as_floats(values, name, unit):
@@ -76,7 +78,9 @@ def _as_floats(values, name, unit):
             raise TypeError
         array = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number or an array of numbers ({unit}), got {values!r}") from None
+        raise TypeError(
+            f"{name} must be a number or an array of numbers ({unit}), got {values!r}"
+        ) from None
     return array
 
 
@@ -120,6 +124,8 @@ def pixel_of_bearing(angle, intrinsics=Q1_CAMERA):
     _check_intrinsics(intrinsics)
     values = _as_floats(angle, "angle", "radians")
     if np.any(np.abs(values) >= np.pi / 2):
-        raise ValueError(f"angle must lie within +-pi/2 rad (in front of the camera), got {angle!r}")
+        raise ValueError(
+            f"angle must lie within +-pi/2 rad (in front of the camera), got {angle!r}"
+        )
     result = intrinsics.cx - intrinsics.fx * np.tan(values)
     return float(result) if result.ndim == 0 else result

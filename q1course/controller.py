@@ -93,9 +93,19 @@ class PController:
     Twist(linear_x=0.05, angular_z=1.0)
     """
 
-    def __init__(self, kp=0.01, image_width=640, max_angular=1.0, v_fast=0.2, v_slow=0.05,
-                 center_tolerance=30, on_lost="search", search_rate=None, image_center_x=None,
-                 stop_area=None):
+    def __init__(
+        self,
+        kp=0.01,
+        image_width=640,
+        max_angular=1.0,
+        v_fast=0.2,
+        v_slow=0.05,
+        center_tolerance=30,
+        on_lost="search",
+        search_rate=None,
+        image_center_x=None,
+        stop_area=None,
+    ):
         self.kp = real_number("kp", kp, minimum=0, strict=True)
         self.image_width = integer("image_width", image_width, minimum=1)
         self.max_angular = real_number("max_angular", max_angular, minimum=0, strict=True)
@@ -107,16 +117,23 @@ class PController:
             search_rate = min(0.5, self.max_angular)
         self.search_rate = real_number("search_rate", search_rate, minimum=0, strict=True)
         if self.search_rate > self.max_angular:
-            raise ValueError(f"search_rate must be <= max_angular ({self.max_angular} rad/s), "
-                             f"got {self.search_rate!r}")
+            raise ValueError(
+                f"search_rate must be <= max_angular ({self.max_angular} rad/s), "
+                f"got {self.search_rate!r}"
+            )
         if image_center_x is None:
             image_center_x = self.image_width / 2
         self.image_center_x = real_number("image_center_x", image_center_x)
         if not 0 <= self.image_center_x <= self.image_width:
-            raise ValueError(f"image_center_x must lie in [0, image_width={self.image_width}] pixels, "
-                             f"got {self.image_center_x!r}")
-        self.stop_area = None if stop_area is None else real_number(
-            "stop_area", stop_area, minimum=0, strict=True)
+            raise ValueError(
+                f"image_center_x must lie in [0, image_width={self.image_width}] pixels, "
+                f"got {self.image_center_x!r}"
+            )
+        self.stop_area = (
+            None
+            if stop_area is None
+            else real_number("stop_area", stop_area, minimum=0, strict=True)
+        )
         self.last_error = None
         self._last_side = 1.0  # +1: last seen left of centre (or never seen), -1: right
 
@@ -146,8 +163,9 @@ class PController:
         try:
             target_x = float(target.x)
         except (AttributeError, TypeError, ValueError):
-            raise TypeError(f"target must be a vision.Target (with .x in pixels) or None, "
-                            f"got {target!r}") from None
+            raise TypeError(
+                f"target must be a vision.Target (with .x in pixels) or None, got {target!r}"
+            ) from None
         if not math.isfinite(target_x):
             raise ValueError(f"target.x must be a finite pixel column, got {target_x!r}")
 
@@ -180,6 +198,10 @@ def article_controller(intrinsics, **overrides):
         Any other :class:`PController` argument; ``kp`` or ``center_tolerance`` given here win.
     """
     scale = Q1_CAMERA.fx / intrinsics.fx
-    arguments = {"kp": 0.01 * scale, "image_width": intrinsics.width, "center_tolerance": 30 / scale}
+    arguments = {
+        "kp": 0.01 * scale,
+        "image_width": intrinsics.width,
+        "center_tolerance": 30 / scale,
+    }
     arguments.update(overrides)
     return PController(**arguments)

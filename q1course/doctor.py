@@ -13,8 +13,20 @@ from dataclasses import dataclass
 
 from q1course import ASSETS
 
-PACKAGES = ("numpy", "opencv-python-headless", "mujoco", "control", "scipy", "matplotlib", "mediapy", "imageio-ffmpeg",
-            "tqdm", "nbclient", "jupyterlab", "nbval")
+PACKAGES = (
+    "numpy",
+    "opencv-python-headless",
+    "mujoco",
+    "control",
+    "scipy",
+    "matplotlib",
+    "mediapy",
+    "imageio-ffmpeg",
+    "tqdm",
+    "nbclient",
+    "jupyterlab",
+    "nbval",
+)
 
 
 @dataclass(frozen=True)
@@ -63,10 +75,20 @@ def run_checks():
             elapsed = time.perf_counter() - start
             seen = world.ball_mask().any()
             target = vision.find_target(image)
-        checks.append(Check("robot camera renders", image.shape == (480, 640, 3) and image.std() > 1,
-                            f"640x480 frame in {elapsed * 1e3:.1f} ms"))
-        checks.append(Check("red ball detected in the first frame", seen and target is not None,
-                            "no target" if target is None else f"at pixel ({target.x:.0f}, {target.y:.0f})"))
+        checks.append(
+            Check(
+                "robot camera renders",
+                image.shape == (480, 640, 3) and image.std() > 1,
+                f"640x480 frame in {elapsed * 1e3:.1f} ms",
+            )
+        )
+        checks.append(
+            Check(
+                "red ball detected in the first frame",
+                seen and target is not None,
+                "no target" if target is None else f"at pixel ({target.x:.0f}, {target.y:.0f})",
+            )
+        )
     except Exception as error:  # the doctor reports any failure instead of crashing
         checks.append(Check("robot camera renders", False, f"{type(error).__name__}: {error}"))
     return checks
@@ -75,12 +97,17 @@ def run_checks():
 def print_report(checks, file=None):
     """Print one ``PASS``/``FAIL`` line per check."""
     for check in checks:
-        print(f"{'PASS' if check.ok else 'FAIL'}  {check.name}: {check.detail}", file=file or sys.stdout)
+        print(
+            f"{'PASS' if check.ok else 'FAIL'}  {check.name}: {check.detail}",
+            file=file or sys.stdout,
+        )
 
 
 def main(argv=None):
     """Entry point of ``q1course doctor``; returns the exit status (0 when every check passes)."""
-    argparse.ArgumentParser(prog="q1course doctor", description=__doc__.splitlines()[0]).parse_args(argv)
+    argparse.ArgumentParser(prog="q1course doctor", description=__doc__.splitlines()[0]).parse_args(
+        argv
+    )
     checks = run_checks()
     print_report(checks)
     ok = all(check.ok for check in checks)

@@ -34,9 +34,13 @@ def strip_solutions(source, where="cell", placeholder=None):
         begin = BEGIN.match(line.rstrip("\r\n"))
         if begin:
             if inside:
-                raise ValueError(f"{where}, line {number}: BEGIN SOLUTION inside another solution region")
+                raise ValueError(
+                    f"{where}, line {number}: BEGIN SOLUTION inside another solution region"
+                )
             inside, indent = True, begin.group("indent")
-            lines.append(placeholder or f"{indent}# YOUR CODE HERE\n{indent}raise NotImplementedError()\n")
+            lines.append(
+                placeholder or f"{indent}# YOUR CODE HERE\n{indent}raise NotImplementedError()\n"
+            )
         elif END.match(line.rstrip("\r\n")):
             if not inside:
                 raise ValueError(f"{where}, line {number}: END SOLUTION without BEGIN SOLUTION")
@@ -96,12 +100,20 @@ def stale(solutions_dir, exercises_dir):
 
 
 def main(argv=None):
-    """``q1course exercises [--check] [--solutions DIR] [--exercises DIR]``; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="q1course exercises",
-                                     description="Generate exercises/ from solutions/ (or check they match).")
-    parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if exercises/ is stale")
-    parser.add_argument("--solutions", default="solutions", help="default: solutions/ in the current folder")
-    parser.add_argument("--exercises", default="exercises", help="default: exercises/ in the current folder")
+    """``q1course exercises [--check] [--solutions DIR] [--exercises DIR]``: the exit code."""
+    parser = argparse.ArgumentParser(
+        prog="q1course exercises",
+        description="Generate exercises/ from solutions/ (or check they match).",
+    )
+    parser.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 if exercises/ is stale"
+    )
+    parser.add_argument(
+        "--solutions", default="solutions", help="default: solutions/ in the current folder"
+    )
+    parser.add_argument(
+        "--exercises", default="exercises", help="default: exercises/ in the current folder"
+    )
     args = parser.parse_args(argv)
     try:
         if args.check:
@@ -109,7 +121,9 @@ def main(argv=None):
             for problem in problems:
                 print(problem, file=sys.stderr)
             if problems:
-                print("run `q1course exercises` (or `make exercises`) to regenerate", file=sys.stderr)
+                print(
+                    "run `q1course exercises` (or `make exercises`) to regenerate", file=sys.stderr
+                )
                 return 1
             print(f"exercises are up to date with {args.solutions}")
             return 0

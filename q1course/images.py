@@ -67,7 +67,9 @@ def ground_truth(name):
 def _read(path, flags):
     image = cv2.imread(str(path), flags)
     if image is None:  # cv2.imread says nothing when a file is missing or unreadable
-        raise FileNotFoundError(f"test image {path} is missing or unreadable: run python assets/render_images.py")
+        raise FileNotFoundError(
+            f"test image {path} is missing or unreadable: run python assets/render_images.py"
+        )
     return image
 
 

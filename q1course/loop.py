@@ -29,9 +29,23 @@ TOUCH_DISTANCE = 0.13
 """Robot-centre to ball-centre distance (metres) counted as touching the ball: the chassis reaches
 0.08 m ahead of the axle, the ball's radius is 0.04 m, plus 1 cm."""
 
-_PER_TICK = ("time", "robot_x", "robot_y", "robot_yaw", "ball_x", "ball_y", "distance", "bearing",
-             "target_x", "target_y", "target_area", "linear_x", "angular_z", "wheel_left",
-             "wheel_right")
+_PER_TICK = (
+    "time",
+    "robot_x",
+    "robot_y",
+    "robot_yaw",
+    "ball_x",
+    "ball_y",
+    "distance",
+    "bearing",
+    "target_x",
+    "target_y",
+    "target_area",
+    "linear_x",
+    "angular_z",
+    "wheel_left",
+    "wheel_right",
+)
 _STAGES = ("render", "detect", "control", "physics", "record", "bookkeeping")
 
 
@@ -115,11 +129,16 @@ class Episode:
         for name in _PER_TICK:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.ndim != 1:
-                raise ValueError(f"Episode.{name} must be a 1-D array (one value per frame), got shape {value.shape}")
+                raise ValueError(
+                    f"Episode.{name} must be a 1-D array (one value per frame), "
+                    f"got shape {value.shape}"
+                )
             setattr(self, name, value)
             lengths.add(len(value))
         if len(lengths) != 1:
-            raise ValueError(f"Episode arrays must all have the same length, got lengths {sorted(lengths)}")
+            raise ValueError(
+                f"Episode arrays must all have the same length, got lengths {sorted(lengths)}"
+            )
 
     # --- summary -----------------------------------------------------------------------------
     @property
@@ -161,19 +180,23 @@ class Episode:
 
     @property
     def pixel_error(self):
-        """The article's error ``image_width / 2 - target_x`` in pixels per frame (``NaN`` when lost)."""
+        """The article's error ``image_width / 2 - target_x``, pixels per frame (NaN when lost)."""
         return self.image_width / 2 - self.target_x
 
     @property
     def heading_error(self):
-        """The pixel error as an angle, ``arctan(pixel_error / fx)`` in radians (``NaN`` when lost)."""
+        """The pixel error as an angle, ``arctan(pixel_error / fx)``, radians (NaN when lost)."""
         return np.arctan(self.pixel_error / self.fx)
 
     def summary(self):
         """The episode's result as a dict of plain Python values (times in s, distances in m)."""
         return {
-            "scenario": self.scenario, "seed": self.seed, "frames": self.frames,
-            "reached": self.reached, "time_to_reach": self.time_to_reach, "frames_lost": self.frames_lost,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "frames": self.frames,
+            "reached": self.reached,
+            "time_to_reach": self.time_to_reach,
+            "frames_lost": self.frames_lost,
             "start_distance": float(self.distance[0]) if self.frames else math.nan,
             "min_distance": float(self.distance.min()) if self.frames else math.nan,
             "final_distance": float(self.distance[-1]) if self.frames else math.nan,
@@ -182,15 +205,22 @@ class Episode:
     def summary_text(self):
         """The summary as a few human-readable lines."""
         s = self.summary()
-        reach = f"reached the ball after {s['time_to_reach']:.2f} s" if s["reached"] else "did not reach the ball"
-        return (f"scenario {s['scenario']}, seed {s['seed']}: {reach}\n"
-                f"  {s['frames']} frames at {self.camera_hz:g} Hz ({self.duration:.1f} s), "
-                f"target lost in {s['frames_lost']} ({100 * s['frames_lost'] / max(s['frames'], 1):.0f}%)\n"
-                f"  distance: start {s['start_distance']:.2f} m, closest {s['min_distance']:.2f} m, "
-                f"end {s['final_distance']:.2f} m")
+        reach = (
+            f"reached the ball after {s['time_to_reach']:.2f} s"
+            if s["reached"]
+            else "did not reach the ball"
+        )
+        return (
+            f"scenario {s['scenario']}, seed {s['seed']}: {reach}\n"
+            f"  {s['frames']} frames at {self.camera_hz:g} Hz ({self.duration:.1f} s), "
+            f"target lost in {s['frames_lost']} "
+            f"({100 * s['frames_lost'] / max(s['frames'], 1):.0f}%)\n"
+            f"  distance: start {s['start_distance']:.2f} m, closest {s['min_distance']:.2f} m, "
+            f"end {s['final_distance']:.2f} m"
+        )
 
     def same_as(self, other):
-        """True when ``other`` holds exactly the same per-frame arrays and settings (stage times aside)."""
+        """True when ``other`` holds the same per-frame arrays and settings (stage times aside)."""
         if not isinstance(other, Episode):
             return False
         for f in fields(self):
@@ -198,9 +228,15 @@ class Episode:
                 continue
             a, b = getattr(self, f.name), getattr(other, f.name)
             if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-                if a is None or b is None or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                if (
+                    a is None
+                    or b is None
+                    or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+                ):
                     return False
-            elif a != b and not (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)):
+            elif a != b and not (
+                isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+            ):
                 return False
         return True
 
@@ -224,11 +260,13 @@ def _checked_target(target):
     try:
         x, y = float(target.x), float(target.y)
     except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"detector must return a Target (with .x, .y in pixels) or None, "
-                        f"got {target!r}") from None
+        raise TypeError(
+            f"detector must return a Target (with .x, .y in pixels) or None, got {target!r}"
+        ) from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"detector returned a target at non-finite pixels ({x}, {y}); "
-                         f"return None for no target")
+        raise ValueError(
+            f"detector returned a target at non-finite pixels ({x}, {y}); return None for no target"
+        )
     return target
 
 
@@ -236,8 +274,9 @@ def _checked_twist(twist, source):
     try:
         v, w = float(twist.linear_x), float(twist.angular_z)
     except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"{source} must return a Twist (linear_x m/s, angular_z rad/s), "
-                        f"got {twist!r}") from None
+        raise TypeError(
+            f"{source} must return a Twist (linear_x m/s, angular_z rad/s), got {twist!r}"
+        ) from None
     if not (math.isfinite(v) and math.isfinite(w)):
         raise ValueError(f"{source} returned a non-finite command linear_x={v}, angular_z={w}")
     return Twist(v, w)
@@ -287,8 +326,9 @@ class _Wheels:
             if when > self.steps:
                 world.step((when - self.steps) * world.timestep)
                 self.steps = when
-            self.speeds = world.set_wheel_speeds(*wheel_speeds(
-                twist, world.wheel_radius, world.track_width, world.max_wheel_speed))
+            self.speeds = world.set_wheel_speeds(
+                *wheel_speeds(twist, world.wheel_radius, world.track_width, world.max_wheel_speed)
+            )
         world.step((next_frame - self.steps) * world.timestep)
         self.steps = next_frame
 
@@ -296,41 +336,75 @@ class _Wheels:
 def _row(world, target, command):
     pose, ball = world.robot_pose(), world.ball_position()
     seen = target is not None
-    return {"time": world.time, "robot_x": pose.x, "robot_y": pose.y, "robot_yaw": pose.yaw,
-            "ball_x": ball[0], "ball_y": ball[1],
-            "distance": math.hypot(ball[0] - pose.x, ball[1] - pose.y),
-            "bearing": world.ball_bearing(),
-            "target_x": float(target.x) if seen else math.nan,
-            "target_y": float(target.y) if seen else math.nan,
-            "target_area": float(getattr(target, "area", math.nan)) if seen else math.nan,
-            "linear_x": command.linear_x, "angular_z": command.angular_z}
+    return {
+        "time": world.time,
+        "robot_x": pose.x,
+        "robot_y": pose.y,
+        "robot_yaw": pose.yaw,
+        "ball_x": ball[0],
+        "ball_y": ball[1],
+        "distance": math.hypot(ball[0] - pose.x, ball[1] - pose.y),
+        "bearing": world.ball_bearing(),
+        "target_x": float(target.x) if seen else math.nan,
+        "target_y": float(target.y) if seen else math.nan,
+        "target_area": float(getattr(target, "area", math.nan)) if seen else math.nan,
+        "linear_x": command.linear_x,
+        "angular_z": command.angular_z,
+    }
 
 
-def _checked_arguments(world, detector, controller, safety, on_frame, duration, camera_hz,
-                       latency_frames, record_fps, record_width):
+def _checked_arguments(
+    world,
+    detector,
+    controller,
+    safety,
+    on_frame,
+    duration,
+    camera_hz,
+    latency_frames,
+    record_fps,
+    record_width,
+):
     function("detector", detector, "bgr -> Target | None")
     function("controller", controller, "Target | None -> Twist | None")
     width = getattr(controller, "image_width", None)
     if width is not None and width != world.width:
-        raise ValueError(f"controller.image_width is {width} px but the world's images are "
-                         f"{world.width} px wide: build the controller with "
-                         f"image_width={world.width} (and scale kp by {width}/{world.width})")
+        raise ValueError(
+            f"controller.image_width is {width} px but the world's images are "
+            f"{world.width} px wide: build the controller with "
+            f"image_width={world.width} (and scale kp by {width}/{world.width})"
+        )
     if safety is not None and not callable(getattr(safety, "step", None)):
         raise TypeError(f"safety must have a step(command, t) -> Twist method, got {safety!r}")
     if on_frame is not None:
         function("on_frame", on_frame, "(t, image, target, command)")
     real_number("duration", duration, minimum=0, strict=True)
     if real_number("camera_hz", camera_hz, minimum=0, strict=True) > 1 / world.timestep:
-        raise ValueError(f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, "
-                         f"got {camera_hz!r}")
+        raise ValueError(
+            f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, "
+            f"got {camera_hz!r}"
+        )
     real_number("latency_frames", latency_frames, minimum=0)
     real_number("record_fps", record_fps, minimum=0, strict=True)
     integer("record_width", record_width, minimum=16, maximum=1280)
 
 
-def follow(world, detector=vision.find_target, controller=None, duration=20.0, camera_hz=30.0,
-           latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0,
-           record_width=320, progress=False, safety=None, on_frame=None):
+def follow(
+    world,
+    detector=vision.find_target,
+    controller=None,
+    duration=20.0,
+    camera_hz=30.0,
+    latency_frames=0,
+    record=False,
+    *,
+    stop_when_reached=False,
+    record_fps=15.0,
+    record_width=320,
+    progress=False,
+    safety=None,
+    on_frame=None,
+):
     """Run the camera -> detector -> controller -> wheels loop on ``world``, from its current
     state, and record it.
 
@@ -378,8 +452,18 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     instance_of("world", world, sim.World, "a q1course.sim.World")
     if controller is None:
         controller = article_controller(world.intrinsics)
-    _checked_arguments(world, detector, controller, safety, on_frame, duration, camera_hz,
-                       latency_frames, record_fps, record_width)
+    _checked_arguments(
+        world,
+        detector,
+        controller,
+        safety,
+        on_frame,
+        duration,
+        camera_hz,
+        latency_frames,
+        record_fps,
+        record_width,
+    )
     duration, camera_hz = float(duration), float(camera_hz)
     latency_frames = float(latency_frames)
     observers = [] if on_frame is None else [on_frame]
@@ -430,15 +514,23 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     finally:
         if bar is not None:
             bar.close()
-    return Episode(**{name: values[:frames] for name, values in rows.items()},
-                   scenario=world.scenario, seed=world.seed, camera_hz=camera_hz,
-                   latency_frames=latency_frames, image_width=world.width,
-                   image_height=world.height, fx=world.intrinsics.fx,
-                   stage_seconds=watch.seconds, **(recorder.frames() if record else {}))
+    return Episode(
+        **{name: values[:frames] for name, values in rows.items()},
+        scenario=world.scenario,
+        seed=world.seed,
+        camera_hz=camera_hz,
+        latency_frames=latency_frames,
+        image_width=world.width,
+        image_height=world.height,
+        fx=world.intrinsics.fx,
+        stage_seconds=watch.seconds,
+        **(recorder.frames() if record else {}),
+    )
 
 
 def _progress_bar(world, frames):
     from tqdm import tqdm  # only the command line shows one
 
-    return tqdm(total=frames, unit="frame", desc=f"{world.scenario} seed {world.seed}",
-                file=sys.stderr)
+    return tqdm(
+        total=frames, unit="frame", desc=f"{world.scenario} seed {world.seed}", file=sys.stderr
+    )

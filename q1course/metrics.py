@@ -59,12 +59,20 @@ def mask_scores(predicted, truth):
     predicted = _checks.mask("predicted", predicted) != 0
     truth = _checks.mask("truth", truth) != 0
     if predicted.shape != truth.shape:
-        raise ValueError(f"predicted and truth must have the same shape, got {predicted.shape} and {truth.shape}")
+        raise ValueError(
+            f"predicted and truth must have the same shape, got {predicted.shape} and {truth.shape}"
+        )
     tp = int(np.count_nonzero(predicted & truth))
     fp = int(np.count_nonzero(predicted & ~truth))
     fn = int(np.count_nonzero(~predicted & truth))
-    return MaskScores(precision=_ratio(tp, tp + fp), recall=_ratio(tp, tp + fn), iou=_ratio(tp, tp + fp + fn),
-                      true_positives=tp, false_positives=fp, false_negatives=fn)
+    return MaskScores(
+        precision=_ratio(tp, tp + fp),
+        recall=_ratio(tp, tp + fn),
+        iou=_ratio(tp, tp + fp + fn),
+        true_positives=tp,
+        false_positives=fp,
+        false_negatives=fn,
+    )
 
 
 def add_sensor_noise(bgr, sigma, seed=0, correlation_px=0.0):
@@ -101,7 +109,9 @@ def add_sensor_noise(bgr, sigma, seed=0, correlation_px=0.0):
     return np.clip(np.rint(bgr + sigma * noise), 0, 255).astype(np.uint8)
 
 
-def segmentation_table(ranges=vision.RED, kernel_size=5, names=None, noise=0.0, seed=0, correlation_px=0.0):
+def segmentation_table(
+    ranges=vision.RED, kernel_size=5, names=None, noise=0.0, seed=0, correlation_px=0.0
+):
     """Score the cleaned colour mask on every test image.
 
     Parameters
@@ -125,13 +135,22 @@ def segmentation_table(ranges=vision.RED, kernel_size=5, names=None, noise=0.0, 
     """
     rows = []
     for name in names or images.names():
-        raw = vision.hsv_mask(add_sensor_noise(images.load(name), noise, seed, correlation_px), ranges)
+        raw = vision.hsv_mask(
+            add_sensor_noise(images.load(name), noise, seed, correlation_px), ranges
+        )
         scores = mask_scores(vision.clean_mask(raw, kernel_size), images.load_mask(name))
-        rows.append({"image": name, "lighting": images.ground_truth(name).lighting,
-                     "raw_px": int(np.count_nonzero(raw)),
-                     "marked_px": scores.true_positives + scores.false_positives,
-                     "ball_px": scores.true_positives + scores.false_negatives,
-                     "precision": scores.precision, "recall": scores.recall, "iou": scores.iou})
+        rows.append(
+            {
+                "image": name,
+                "lighting": images.ground_truth(name).lighting,
+                "raw_px": int(np.count_nonzero(raw)),
+                "marked_px": scores.true_positives + scores.false_positives,
+                "ball_px": scores.true_positives + scores.false_negatives,
+                "precision": scores.precision,
+                "recall": scores.recall,
+                "iou": scores.iou,
+            }
+        )
     return rows
 
 
@@ -154,8 +173,16 @@ def centroid_table(ranges=vision.RED, kernel_size=5, min_area=0.0, names=None):
         true_x = math.nan if truth.centroid_x is None else truth.centroid_x
         true_y = math.nan if truth.centroid_y is None else truth.centroid_y
         found_x, found_y = (math.nan, math.nan) if target is None else (target.x, target.y)
-        rows.append({"image": name, "true_x": true_x, "true_y": true_y, "found_x": found_x, "found_y": found_y,
-                     "error_px": math.hypot(found_x - true_x, found_y - true_y),
-                     "true_bearing_deg": math.degrees(truth.bearing_rad),
-                     "bearing_deg": math.degrees(camera.bearing(found_x)) if target else math.nan})
+        rows.append(
+            {
+                "image": name,
+                "true_x": true_x,
+                "true_y": true_y,
+                "found_x": found_x,
+                "found_y": found_y,
+                "error_px": math.hypot(found_x - true_x, found_y - true_y),
+                "true_bearing_deg": math.degrees(truth.bearing_rad),
+                "bearing_deg": math.degrees(camera.bearing(found_x)) if target else math.nan,
+            }
+        )
     return rows

@@ -15,7 +15,6 @@ from q1course import sim, vision
 from q1course.controller import article_controller
 from q1course.loop import follow
 
-
 # --- recording ------------------------------------------------------------------------------
 _TOP_VIEW_MAX = 640  # the largest top view World.render_top draws; larger ones are upscaled
 
@@ -36,8 +35,10 @@ class _TopView:
         """Pixel (column, row) of the point ``(x, y, z)`` metres; image right = +x, up = +y."""
         scale = self.focal / (self.height - z)
         center = (self.size - 1) / 2
-        return (int(round(center + scale * (x - self.origin[0]))),
-                int(round(center - scale * (y - self.origin[1]))))
+        return (
+            int(round(center + scale * (x - self.origin[0]))),
+            int(round(center - scale * (y - self.origin[1]))),
+        )
 
     def draw(self, world):
         """The top view now, ``(size, size, 3)`` BGR, with the paths so far."""
@@ -50,8 +51,9 @@ class _TopView:
         thickness = max(1, self.size // 200)
         for path, colour in ((self.ball, (60, 60, 220)), (self.robot, (200, 120, 30))):
             if len(path) > 1:
-                cv2.polylines(canvas, [np.array(path, np.int32)], False, colour, thickness,
-                              cv2.LINE_AA)
+                cv2.polylines(
+                    canvas, [np.array(path, np.int32)], False, colour, thickness, cv2.LINE_AA
+                )
         nose = self.pixel(pose.x + 0.2 * math.cos(pose.yaw), pose.y + 0.2 * math.sin(pose.yaw))
         cv2.line(canvas, self.robot[-1], nose, (0, 200, 0), thickness, cv2.LINE_AA)
         return canvas
@@ -63,9 +65,16 @@ def _camera_frame(image, target, size, t, twist):
     if frame.shape[:2] != (height, width):
         frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
     scale = width / 640
-    cv2.putText(frame, f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
-                (5, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, max(0.8 * scale, 0.35),
-                (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.putText(
+        frame,
+        f"t={t:4.1f}s v={twist.linear_x:.2f} w={twist.angular_z:+.2f}",
+        (5, frame.shape[0] - 8),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        max(0.8 * scale, 0.35),
+        (255, 255, 255),
+        1,
+        cv2.LINE_AA,
+    )
     return frame
 
 
@@ -90,17 +99,20 @@ class Recorder:
         if self.start is None:
             self.start = t
         if self.calls % self.every == 0:
-            self.camera_frames.append(_camera_frame(image, target, self.size, t - self.start,
-                                                    command))
+            self.camera_frames.append(
+                _camera_frame(image, target, self.size, t - self.start, command)
+            )
             self.top_frames.append(self.top.draw(self.world))
             self.frame_times.append(t)
         self.calls += 1
 
     def frames(self):
         """``camera_frames``, ``top_frames`` (uint8 BGR stacks) and ``frame_times`` (s)."""
-        return {"camera_frames": np.stack(self.camera_frames),
-                "top_frames": np.stack(self.top_frames),
-                "frame_times": np.asarray(self.frame_times)}
+        return {
+            "camera_frames": np.stack(self.camera_frames),
+            "top_frames": np.stack(self.top_frames),
+            "frame_times": np.asarray(self.frame_times),
+        }
 
 
 # --- video, plot ------------------------------------------------------------------------------
@@ -114,15 +126,19 @@ def _mediapy():
 
 
 def _playback_fps(episode, fps):
-    """``fps`` (frames/s) as a float; by default the rate the frames were recorded at (real time)."""
+    """``fps`` (frames/s) as a float; by default the recording rate (real time)."""
     if fps is None:
         times = episode.frame_times
-        fps = 1 / float(np.mean(np.diff(times))) if times is not None and len(times) > 1 else episode.camera_hz
+        fps = (
+            1 / float(np.mean(np.diff(times)))
+            if times is not None and len(times) > 1
+            else episode.camera_hz
+        )
     return float(fps)
 
 
 def write_video(episode, path, fps=None):
-    """Write the episode's recorded frames as an H.264 MP4 with imageio-ffmpeg's ffmpeg (no system ffmpeg).
+    """Write the episode's recorded frames as an H.264 MP4 (imageio-ffmpeg's ffmpeg).
 
     Parameters
     ----------
@@ -167,7 +183,12 @@ def plot_episode(episode, figsize=(8, 6.5), dpi=80):
     ax_d.plot(t, episode.distance, color="tab:blue")
     ax_d.axhline(episode.touch_distance, color="grey", ls=":", label="touching")
     if episode.reached:
-        ax_d.axvline(episode.time_to_reach, color="tab:green", ls="--", label=f"reached {episode.time_to_reach:.1f} s")
+        ax_d.axvline(
+            episode.time_to_reach,
+            color="tab:green",
+            ls="--",
+            label=f"reached {episode.time_to_reach:.1f} s",
+        )
     ax_d.set_ylabel("distance (m)")
     ax_d.legend(loc="upper right")
     ax_e.plot(t, episode.pixel_error, ".", ms=2, color="tab:red", label="pixel error")
@@ -181,15 +202,19 @@ def plot_episode(episode, figsize=(8, 6.5), dpi=80):
     ax_c.set_ylabel("command")
     ax_c.set_xlabel("time (s)")
     ax_c.legend(loc="upper right")
-    ax_d.set_title(f"{episode.scenario}, seed {episode.seed}, {episode.image_width}x{episode.image_height}, "
-                   f"latency {episode.latency_frames:g} frames")
+    ax_d.set_title(
+        f"{episode.scenario}, seed {episode.seed}, {episode.image_width}x{episode.image_height}, "
+        f"latency {episode.latency_frames:g} frames"
+    )
     fig.tight_layout()
     return fig
 
 
 # --- command line ----------------------------------------------------------------------------
 def _argument(convert, accept, expected):
-    """An argparse type: ``convert`` the text, keep it if ``accept(value)``, else say what was expected."""
+    """An argparse type: ``convert`` the text, keep it if ``accept(value)``, else say what is
+    expected."""
+
     def parse(text):
         try:
             value = convert(text)
@@ -198,6 +223,7 @@ def _argument(convert, accept, expected):
         if value is None or not accept(value):
             raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
         return value
+
     return parse
 
 
@@ -210,33 +236,76 @@ _arg_pixels = _argument(int, lambda v: 16 <= v <= 4096, "a whole number of pixel
 def _parser():
     parser = argparse.ArgumentParser(
         prog="q1course follow",
-        description="Run one episode of the closed loop (camera -> detector -> P controller -> wheels) in "
-                    "MuJoCo; write a video and a plot and print the summary.")
-    parser.add_argument("--scenario", choices=sim.SCENARIOS, default="static",
-                        help="where the ball is (default static)")
-    parser.add_argument("--seed", type=_arg_count, default=0, help="seed of the placement (default 0)")
-    parser.add_argument("--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)")
-    parser.add_argument("--out", default="run.mp4",
-                        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)")
-    parser.add_argument("--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)")
-    parser.add_argument("--height", type=_arg_pixels, default=480, help="camera image height in pixels (default 480)")
-    parser.add_argument("--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)")
-    parser.add_argument("--latency-frames", type=_arg_latency, default=0.0,
-                        help="command latency in frames, fractions allowed (default 0)")
-    parser.add_argument("--kp", type=_arg_positive, default=None,
-                        help="steering gain in rad/s per pixel "
-                             "(default the article's 0.01 at 640 px, scaled to --width)")
-    parser.add_argument("--stop-area", type=_arg_positive, default=None,
-                        help="stop driving when the blob is this many pixels (default never, like the article)")
-    parser.add_argument("--on-lost", choices=("search", "stop"), default="search",
-                        help="what to do without a target (default search)")
-    parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
-    parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
+        description="Run one episode of the closed loop (camera -> detector -> P controller "
+        "-> wheels) in "
+        "MuJoCo; write a video and a plot and print the summary.",
+    )
+    parser.add_argument(
+        "--scenario",
+        choices=sim.SCENARIOS,
+        default="static",
+        help="where the ball is (default static)",
+    )
+    parser.add_argument(
+        "--seed", type=_arg_count, default=0, help="seed of the placement (default 0)"
+    )
+    parser.add_argument(
+        "--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)"
+    )
+    parser.add_argument(
+        "--out",
+        default="run.mp4",
+        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)",
+    )
+    parser.add_argument(
+        "--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)"
+    )
+    parser.add_argument(
+        "--height",
+        type=_arg_pixels,
+        default=480,
+        help="camera image height in pixels (default 480)",
+    )
+    parser.add_argument(
+        "--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)"
+    )
+    parser.add_argument(
+        "--latency-frames",
+        type=_arg_latency,
+        default=0.0,
+        help="command latency in frames, fractions allowed (default 0)",
+    )
+    parser.add_argument(
+        "--kp",
+        type=_arg_positive,
+        default=None,
+        help="steering gain in rad/s per pixel "
+        "(default the article's 0.01 at 640 px, scaled to --width)",
+    )
+    parser.add_argument(
+        "--stop-area",
+        type=_arg_positive,
+        default=None,
+        help="stop driving when the blob is this many pixels (default never, like the article)",
+    )
+    parser.add_argument(
+        "--on-lost",
+        choices=("search", "stop"),
+        default="search",
+        help="what to do without a target (default search)",
+    )
+    parser.add_argument(
+        "--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)"
+    )
+    parser.add_argument(
+        "--no-video", action="store_true", help="skip the video (faster); still writes the plot"
+    )
     return parser
 
 
 def main(argv=None):
-    """``q1course follow``: run one episode, write ``--out`` (video) and its ``.png`` plot, print the summary.
+    """``q1course follow``: run one episode, write ``--out`` (video) and its ``.png`` plot, print
+    the summary.
 
     Returns the exit status (0 on success, 2 for bad arguments).
     """
@@ -248,19 +317,35 @@ def main(argv=None):
     out = Path(args.out)
     if out.suffix.lower() != ".mp4":
         parser.print_usage(sys.stderr)
-        print(f"q1course follow: error: --out must name an .mp4 file, got {args.out!r}", file=sys.stderr)
+        print(
+            f"q1course follow: error: --out must name an .mp4 file, got {args.out!r}",
+            file=sys.stderr,
+        )
         return 2
     if not out.parent.is_dir():
         parser.print_usage(sys.stderr)
-        print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
+        print(
+            f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist",
+            file=sys.stderr,
+        )
         return 2
-    with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
+    with sim.World(
+        seed=args.seed, scenario=args.scenario, width=args.width, height=args.height
+    ) as world:
         overrides = {} if args.kp is None else {"kp": args.kp}
-        controller = article_controller(world.intrinsics, on_lost=args.on_lost, stop_area=args.stop_area,
-                                        **overrides)
-        episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
-                         latency_frames=args.latency_frames, record=not args.no_video,
-                         record_fps=min(args.fps, args.camera_hz), progress=True)
+        controller = article_controller(
+            world.intrinsics, on_lost=args.on_lost, stop_area=args.stop_area, **overrides
+        )
+        episode = follow(
+            world,
+            controller=controller,
+            duration=args.duration,
+            camera_hz=args.camera_hz,
+            latency_frames=args.latency_frames,
+            record=not args.no_video,
+            record_fps=min(args.fps, args.camera_hz),
+            progress=True,
+        )
     print(episode.summary_text())
     if not args.no_video:
         write_video(episode, out)
@@ -276,8 +361,10 @@ def main(argv=None):
     plt.close(fig)
     print(f"plot: {plot_path}")
     seconds = sum(episode.stage_seconds.values())
-    print(f"wall time {seconds:.1f} s for {episode.duration:.1f} simulated s "
-          f"({episode.duration / seconds:.1f}x real time)")
+    print(
+        f"wall time {seconds:.1f} s for {episode.duration:.1f} simulated s "
+        f"({episode.duration / seconds:.1f}x real time)"
+    )
     return 0
 
 

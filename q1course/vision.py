@@ -47,10 +47,14 @@ def _check_ranges(ranges):
     if ranges is RED:  # the default, already valid: skip the per-frame re-checking
         return RED
     try:
-        boxes = [HSVRange(tuple(int(v) for v in lower), tuple(int(v) for v in upper)) for lower, upper in ranges]
+        boxes = [
+            HSVRange(tuple(int(v) for v in lower), tuple(int(v) for v in upper))
+            for lower, upper in ranges
+        ]
     except (TypeError, ValueError):
         raise TypeError(
-            f"ranges must be a sequence of (lower, upper) HSV triples like vision.RED, got {ranges!r}"
+            "ranges must be a sequence of (lower, upper) HSV triples like vision.RED, "
+            f"got {ranges!r}"
         ) from None
     if not boxes:
         raise ValueError("ranges must hold at least one (lower, upper) pair, got none")
@@ -117,7 +121,7 @@ def _hue_gap(boxes):
         return None
     covered = np.zeros(180, bool)  # 8-bit hue is 0..179
     for lower, upper in boxes:
-        covered[max(lower[0], 0):max(min(upper[0], 179) + 1, 0)] = True
+        covered[max(lower[0], 0) : max(min(upper[0], 179) + 1, 0)] = True
     left_out = np.flatnonzero(~covered)
     if left_out.size == 0 or left_out[-1] - left_out[0] + 1 != left_out.size:
         return None
@@ -164,7 +168,9 @@ def largest_blob(mask, min_area=0.0):
     ndarray (N, 1, 2) int32 or None
         The contour's points (column, row) in pixels, as OpenCV returns them.
     """
-    return _largest_blob(_checks.mask("mask", mask), _checks.real_number("min_area", min_area, minimum=0))[0]
+    return _largest_blob(
+        _checks.mask("mask", mask), _checks.real_number("min_area", min_area, minimum=0)
+    )[0]
 
 
 def _largest_blob(mask, min_area):
@@ -180,10 +186,12 @@ def _largest_blob(mask, min_area):
 
 
 def centroid(contour):
-    """Centroid ``(x, y)`` in pixels of a contour from its image moments, or ``None`` if m00 == 0."""
+    """Centroid ``(x, y)`` in pixels of a contour from its image moments; ``None`` if m00 == 0."""
     if not isinstance(contour, np.ndarray):
-        raise TypeError(f"contour must be a numpy array of points as cv2.findContours returns, "
-                        f"got {type(contour).__name__}")
+        raise TypeError(
+            f"contour must be a numpy array of points as cv2.findContours returns, "
+            f"got {type(contour).__name__}"
+        )
     moments = cv2.moments(contour)
     if moments["m00"] == 0:
         return None
@@ -239,14 +247,30 @@ def draw_target(bgr, target):
     """
     canvas = _checks.bgr_image("bgr", bgr).copy()
     if target is not None and not (hasattr(target, "x") and hasattr(target, "y")):
-        raise TypeError(f"target must be a Target (with x, y in pixels) or None, got {type(target).__name__}")
+        raise TypeError(
+            f"target must be a Target (with x, y in pixels) or None, got {type(target).__name__}"
+        )
     scale = max(canvas.shape[1] / 640, 0.4)
     if target is None:
-        cv2.putText(canvas, "no target", (10, int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.7 * scale, (0, 0, 255), max(1, round(2 * scale)))
+        cv2.putText(
+            canvas,
+            "no target",
+            (10, int(30 * scale)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.7 * scale,
+            (0, 0, 255),
+            max(1, round(2 * scale)),
+        )
         return canvas
     cx, cy = int(target.x), int(target.y)
     cv2.circle(canvas, (cx, cy), max(2, round(5 * scale)), (0, 255, 0), -1)
-    cv2.putText(canvas, f"Target: ({cx}, {cy})", (cx + 10, max(cy - 10, 15)), cv2.FONT_HERSHEY_SIMPLEX,
-                0.6 * scale, (0, 255, 0), max(1, round(2 * scale)))
+    cv2.putText(
+        canvas,
+        f"Target: ({cx}, {cy})",
+        (cx + 10, max(cy - 10, 15)),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.6 * scale,
+        (0, 255, 0),
+        max(1, round(2 * scale)),
+    )
     return canvas

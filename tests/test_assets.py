@@ -14,15 +14,30 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def render_images():
-    spec = importlib.util.spec_from_file_location("render_images", ROOT / "assets" / "render_images.py")
+    spec = importlib.util.spec_from_file_location(
+        "render_images", ROOT / "assets" / "render_images.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
 def test_every_scene_listed_has_its_files():
-    expected = {"test_ball", "near", "far", "left", "right", "half_out", "dim", "bright", "second_red",
-                "orange", "magenta", "occluded", "no_ball"}
+    expected = {
+        "test_ball",
+        "near",
+        "far",
+        "left",
+        "right",
+        "half_out",
+        "dim",
+        "bright",
+        "second_red",
+        "orange",
+        "magenta",
+        "occluded",
+        "no_ball",
+    }
     assert set(images.names()) == expected
     for name in expected:
         assert images.load(name).shape == (480, 640, 3)

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from q1course import camera, sim, vision
-from q1course.camera import Intrinsics, Q1_CAMERA, bearing, pixel_of_bearing
+from q1course.camera import Q1_CAMERA, Intrinsics, bearing, pixel_of_bearing
 
 
 # --- closed-form intrinsics -----------------------------------------------------------------------
 def test_q1_camera_focal_length_is_the_closed_form():
-    # fx = (H / 2) / tan(fovy / 2): the image's half-height seen under half the vertical field of view.
+    # fx = (H / 2) / tan(fovy / 2): the image's half-height seen under half the vertical field
+    # of view.
     expected = 240 / math.tan(math.radians(48.8) / 2)
     assert expected == pytest.approx(529.077, abs=1e-3)
     assert Q1_CAMERA.fx == pytest.approx(expected, rel=1e-12)
@@ -23,7 +24,9 @@ def test_q1_camera_focal_length_is_the_closed_form():
 def test_ninety_degree_camera_has_focal_length_half_its_height():
     intrinsics = Intrinsics.from_fovy(90, 480, 480)
     assert intrinsics.fx == pytest.approx(240)  # tan(45 deg) = 1
-    assert intrinsics.hfov == pytest.approx(math.pi / 2) and intrinsics.vfov == pytest.approx(math.pi / 2)
+    assert intrinsics.hfov == pytest.approx(math.pi / 2) and intrinsics.vfov == pytest.approx(
+        math.pi / 2
+    )
 
 
 def test_fields_of_view():
@@ -75,19 +78,31 @@ def test_bearing_depends_on_the_resolution_through_the_intrinsics():
 
 
 # --- bad input ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("fovy, width, height, name", [
-    (0, 640, 480, "fovy_deg"), (180, 640, 480, "fovy_deg"), (-10, 640, 480, "fovy_deg"),
-    (float("nan"), 640, 480, "fovy_deg"), (48.8, 0, 480, "width"), (48.8, 640, -1, "height"),
-])
+@pytest.mark.parametrize(
+    "fovy, width, height, name",
+    [
+        (0, 640, 480, "fovy_deg"),
+        (180, 640, 480, "fovy_deg"),
+        (-10, 640, 480, "fovy_deg"),
+        (float("nan"), 640, 480, "fovy_deg"),
+        (48.8, 0, 480, "width"),
+        (48.8, 640, -1, "height"),
+    ],
+)
 def test_bad_intrinsics_values_are_named(fovy, width, height, name):
     with pytest.raises(ValueError, match=name):
         Intrinsics.from_fovy(fovy, width, height)
 
 
-@pytest.mark.parametrize("fovy, width, height, name", [
-    ("48.8", 640, 480, "fovy_deg"), (True, 640, 480, "fovy_deg"), (48.8, 640.0, 480, "width"),
-    (48.8, 640, None, "height"),
-])
+@pytest.mark.parametrize(
+    "fovy, width, height, name",
+    [
+        ("48.8", 640, 480, "fovy_deg"),
+        (True, 640, 480, "fovy_deg"),
+        (48.8, 640.0, 480, "width"),
+        (48.8, 640, None, "height"),
+    ],
+)
 def test_intrinsics_arguments_of_the_wrong_type_are_named(fovy, width, height, name):
     with pytest.raises(TypeError, match=name):
         Intrinsics.from_fovy(fovy, width, height)
@@ -125,7 +140,9 @@ def _ball_sweep(width, height, distances=(0.8, 1.5, 3.0)):
             margin = math.asin(sim.BALL_RADIUS / distance) + math.radians(1)
             for fraction in np.linspace(-1, 1, 7):
                 angle = yaw + fraction * (half_view - margin)
-                world.place_ball(eye[0] + distance * math.cos(angle), eye[1] + distance * math.sin(angle))
+                world.place_ball(
+                    eye[0] + distance * math.cos(angle), eye[1] + distance * math.sin(angle)
+                )
                 yield world, world.ball_bearing(), distance
 
 
@@ -133,9 +150,9 @@ def _ball_sweep(width, height, distances=(0.8, 1.5, 3.0)):
 def test_ball_pixels_sit_where_the_pinhole_model_puts_them(width, height):
     """The ball's visible pixels (MuJoCo's segmentation) against the intrinsics.
 
-    A sphere at bearing b whose angular radius is a (sin a = r / distance) looks like an ellipse whose
-    left and right edges are the columns of bearings b + a and b - a; its pixel centroid is the
-    ellipse's centre, midway between them (slightly outside the column of b itself: ~0.8 px at
+    A sphere at bearing b whose angular radius is a (sin a = r / distance) looks like an ellipse
+    whose left and right edges are the columns of bearings b + a and b - a; its pixel centroid is
+    the ellipse's centre, midway between them (slightly outside the column of b itself: ~0.8 px at
     0.8 m and 27 degrees). Measured residuals are below 0.1 px; 0.25 px allows for rasterisation.
     """
     checked = 0
@@ -148,7 +165,9 @@ def test_ball_pixels_sit_where_the_pinhole_model_puts_them(width, height):
         edges = pixel_of_bearing([true_bearing + a, true_bearing - a], world.intrinsics)
         assert cols.mean() == pytest.approx(edges.mean(), abs=0.25)
         # So the centroid's own bearing is off by that outward shift only: under 1 px here.
-        assert bearing(cols.mean(), world.intrinsics) == pytest.approx(true_bearing, abs=1 / world.intrinsics.fx)
+        assert bearing(cols.mean(), world.intrinsics) == pytest.approx(
+            true_bearing, abs=1 / world.intrinsics.fx
+        )
         checked += 1
     assert checked == 21
 
@@ -163,5 +182,9 @@ def test_detected_ball_bearing_is_the_true_angle(width, height):
     """
     for world, true_bearing, distance in _ball_sweep(width, height, distances=(1.0, 2.0)):
         target = vision.find_target(world.render())
-        assert target is not None, f"ball not found at {math.degrees(true_bearing):.1f} deg, {distance} m"
-        assert bearing(target.x, world.intrinsics) == pytest.approx(true_bearing, abs=math.radians(0.5))
+        assert target is not None, (
+            f"ball not found at {math.degrees(true_bearing):.1f} deg, {distance} m"
+        )
+        assert bearing(target.x, world.intrinsics) == pytest.approx(
+            true_bearing, abs=math.radians(0.5)
+        )

@@ -9,7 +9,9 @@ import pytest
 from q1course import _checks, analysis, camera, controller, loop, metrics, sim, vision
 
 
-@pytest.mark.parametrize("value, expected", [(3, 3.0), (np.float32(0.5), 0.5), (np.int64(-2), -2.0)])
+@pytest.mark.parametrize(
+    "value, expected", [(3, 3.0), (np.float32(0.5), 0.5), (np.int64(-2), -2.0)]
+)
 def test_real_number_takes_python_and_numpy_numbers(value, expected):
     result = _checks.real_number("x", value)
     assert result == expected and type(result) is float
@@ -21,13 +23,17 @@ def test_real_number_refuses_what_is_not_a_number(value):
         _checks.real_number("x", value)
 
 
-@pytest.mark.parametrize("value, kwargs, message", [
-    (math.nan, {}, "x must be finite"), (math.inf, {}, "x must be finite"),
-    (0.0, {"minimum": 0, "strict": True}, "x must be > 0, got 0.0"),
-    (-1, {"minimum": 0}, "x must be >= 0, got -1.0"),
-    (3.5, {"minimum": 0, "maximum": 3}, "x must be >= 0 and <= 3, got 3.5"),
-    (180, {"minimum": 0, "maximum": 180, "strict": True}, "x must be > 0 and < 180, got 180.0"),
-])
+@pytest.mark.parametrize(
+    "value, kwargs, message",
+    [
+        (math.nan, {}, "x must be finite"),
+        (math.inf, {}, "x must be finite"),
+        (0.0, {"minimum": 0, "strict": True}, "x must be > 0, got 0.0"),
+        (-1, {"minimum": 0}, "x must be >= 0, got -1.0"),
+        (3.5, {"minimum": 0, "maximum": 3}, "x must be >= 0 and <= 3, got 3.5"),
+        (180, {"minimum": 0, "maximum": 180, "strict": True}, "x must be > 0 and < 180, got 180.0"),
+    ],
+)
 def test_real_number_refuses_values_out_of_range(value, kwargs, message):
     with pytest.raises(ValueError, match=message):
         _checks.real_number("x", value, **kwargs)
@@ -64,18 +70,29 @@ WRONG_KIND = [
     ("World seed", lambda: sim.World(seed="three")),
     ("Intrinsics width", lambda: camera.Intrinsics.from_fovy(48.8, 640.0, 480)),
     ("PController image_width", lambda: controller.PController(image_width=640.5)),
-    ("find_target kernel_size", lambda: vision.find_target(np.zeros((8, 8, 3), np.uint8), kernel_size=5.0)),
-    ("add_sensor_noise sigma", lambda: metrics.add_sensor_noise(np.zeros((8, 8, 3), np.uint8), "8")),
+    (
+        "find_target kernel_size",
+        lambda: vision.find_target(np.zeros((8, 8, 3), np.uint8), kernel_size=5.0),
+    ),
+    (
+        "add_sensor_noise sigma",
+        lambda: metrics.add_sensor_noise(np.zeros((8, 8, 3), np.uint8), "8"),
+    ),
     ("heading_loop pade_order", lambda: analysis.heading_loop(0.01, 529.0, 0.1, 2.5)),
-    ("simulate_heading distance0", lambda: analysis.simulate_heading(controller.PController(), 0.1,
-                                                                     distance0="far")),
+    (
+        "simulate_heading distance0",
+        lambda: analysis.simulate_heading(controller.PController(), 0.1, distance0="far"),
+    ),
     ("wheel_speeds twist", lambda: loop.wheel_speeds((0.1, 0.0), 0.033, 0.15)),
 ]
 WRONG_VALUE = [
     ("World width", lambda: sim.World(width=8)),
     ("Intrinsics fovy_deg", lambda: camera.Intrinsics.from_fovy(180, 640, 480)),
     ("PController on_lost", lambda: controller.PController(on_lost="spin")),
-    ("find_target kernel_size", lambda: vision.find_target(np.zeros((8, 8, 3), np.uint8), kernel_size=4)),
+    (
+        "find_target kernel_size",
+        lambda: vision.find_target(np.zeros((8, 8, 3), np.uint8), kernel_size=4),
+    ),
     ("add_sensor_noise sigma", lambda: metrics.add_sensor_noise(np.zeros((8, 8, 3), np.uint8), -1)),
     ("heading_loop pade_order", lambda: analysis.heading_loop(0.01, 529.0, 0.1, 0)),
 ]
@@ -95,10 +112,12 @@ def test_a_wrong_value_is_a_value_error_naming_it(what, call):
 
 def test_world_methods_follow_the_rule():
     with sim.World(seed=0, width=32, height=24) as world:
-        for call, error, word in [(lambda: world.step("1"), TypeError, "duration"),
-                                  (lambda: world.set_lighting("dim"), TypeError, "scale"),
-                                  (lambda: world.render_top(size=64.0), TypeError, "size"),
-                                  (lambda: world.set_wheel_speeds(None, 0), TypeError, "left wheel"),
-                                  (lambda: world.set_wheel_speeds(0, math.inf), ValueError, "right wheel")]:
+        for call, error, word in [
+            (lambda: world.step("1"), TypeError, "duration"),
+            (lambda: world.set_lighting("dim"), TypeError, "scale"),
+            (lambda: world.render_top(size=64.0), TypeError, "size"),
+            (lambda: world.set_wheel_speeds(None, 0), TypeError, "left wheel"),
+            (lambda: world.set_wheel_speeds(0, math.inf), ValueError, "right wheel"),
+        ]:
             with pytest.raises(error, match=word):
                 call()

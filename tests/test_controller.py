@@ -28,8 +28,30 @@ def article_rule(target_x):
     return linear, angular
 
 
-@pytest.mark.parametrize("x", [0, 100, 219.5, 220, 221, 289, 290, 290.5, 291, 319.5, 320, 321,
-                               349, 350, 351, 420, 421, 639, 640])
+@pytest.mark.parametrize(
+    "x",
+    [
+        0,
+        100,
+        219.5,
+        220,
+        221,
+        289,
+        290,
+        290.5,
+        291,
+        319.5,
+        320,
+        321,
+        349,
+        350,
+        351,
+        420,
+        421,
+        639,
+        640,
+    ],
+)
 def test_defaults_are_the_article_rule(x):
     twist = PController()(at(x))
     linear, angular = article_rule(x)
@@ -55,11 +77,11 @@ def test_center_is_article_half_width_and_can_be_the_optical_axis():
 def test_clamp_and_dead_band_with_other_parameters():
     controller = PController(kp=0.05, max_angular=0.4, v_fast=0.3, v_slow=0.1, center_tolerance=5)
     assert controller(at(316)).angular_z == pytest.approx(0.2)
-    assert controller(at(316)).linear_x == 0.3      # |error| = 4 < 5
-    assert controller(at(315)).linear_x == 0.1      # |error| = 5 is not < 5
+    assert controller(at(316)).linear_x == 0.3  # |error| = 4 < 5
+    assert controller(at(315)).linear_x == 0.1  # |error| = 5 is not < 5
     assert controller(at(0)).angular_z == 0.4
     assert controller(at(640)).angular_z == -0.4
-    assert controller(None).angular_z == -0.4       # last seen right; default 0.5 rad/s capped at 0.4
+    assert controller(None).angular_z == -0.4  # last seen right; default 0.5 rad/s capped at 0.4
 
 
 def test_speed_limits_hold_for_every_pixel():
@@ -74,11 +96,11 @@ def test_speed_limits_hold_for_every_pixel():
 
 def test_lost_target_search_turns_in_place_towards_last_side():
     controller = PController(search_rate=0.3)
-    assert controller(None) == Twist(0.0, 0.3)            # never seen: search left
-    controller(at(600))                                   # seen on the right
+    assert controller(None) == Twist(0.0, 0.3)  # never seen: search left
+    controller(at(600))  # seen on the right
     assert controller(None) == Twist(0.0, -0.3)
-    assert controller(None) == Twist(0.0, -0.3)           # keeps searching that way
-    controller(at(10))                                    # seen on the left
+    assert controller(None) == Twist(0.0, -0.3)  # keeps searching that way
+    controller(at(10))  # seen on the left
     assert controller(None) == Twist(0.0, 0.3)
     controller(at(600))
     controller.reset()
@@ -108,22 +130,40 @@ def test_stop_area_stops_forward_motion_but_keeps_steering():
     assert PController()(at(300, area=1e9)).linear_x == 0.2  # the article never stops
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"kp": -0.01}, "kp"), ({"kp": 0}, "kp"), ({"kp": math.nan}, "kp"), ({"kp": math.inf}, "kp"),
-    ({"image_width": 0}, "image_width"), ({"image_width": -640}, "image_width"),
-    ({"max_angular": 0}, "max_angular"), ({"max_angular": -1}, "max_angular"),
-    ({"v_fast": -0.2}, "v_fast"), ({"v_slow": math.nan}, "v_slow"),
-    ({"center_tolerance": -1}, "center_tolerance"), ({"on_lost": "spin"}, "on_lost"),
-    ({"search_rate": 0}, "search_rate"), ({"search_rate": 2.0}, "search_rate"),
-    ({"image_center_x": 700}, "image_center_x"), ({"stop_area": 0}, "stop_area"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"kp": -0.01}, "kp"),
+        ({"kp": 0}, "kp"),
+        ({"kp": math.nan}, "kp"),
+        ({"kp": math.inf}, "kp"),
+        ({"image_width": 0}, "image_width"),
+        ({"image_width": -640}, "image_width"),
+        ({"max_angular": 0}, "max_angular"),
+        ({"max_angular": -1}, "max_angular"),
+        ({"v_fast": -0.2}, "v_fast"),
+        ({"v_slow": math.nan}, "v_slow"),
+        ({"center_tolerance": -1}, "center_tolerance"),
+        ({"on_lost": "spin"}, "on_lost"),
+        ({"search_rate": 0}, "search_rate"),
+        ({"search_rate": 2.0}, "search_rate"),
+        ({"image_center_x": 700}, "image_center_x"),
+        ({"stop_area": 0}, "stop_area"),
+    ],
+)
 def test_bad_parameters_raise_value_error_naming_them(kwargs, word):
     with pytest.raises(ValueError, match=word):
         PController(**kwargs)
 
 
-@pytest.mark.parametrize("kwargs, word", [({"kp": "0.01"}, "kp"), ({"image_width": 640.5}, "image_width"),
-                                          ({"image_width": True}, "image_width")])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"kp": "0.01"}, "kp"),
+        ({"image_width": 640.5}, "image_width"),
+        ({"image_width": True}, "image_width"),
+    ],
+)
 def test_wrong_types_raise_type_error(kwargs, word):
     with pytest.raises(TypeError, match=word):
         PController(**kwargs)
@@ -152,4 +192,7 @@ def test_article_controller_at_640x480_is_the_article_default():
     controller = article_controller(Q1_CAMERA, on_lost="stop")
     default = PController(on_lost="stop")
     assert (controller.kp, controller.center_tolerance, controller.image_width) == (
-        default.kp, default.center_tolerance, default.image_width)
+        default.kp,
+        default.center_tolerance,
+        default.image_width,
+    )

@@ -42,7 +42,9 @@ def test_the_speed_limit_scales_both_wheels_and_keeps_the_curvature():
     assert max(abs(left), abs(right)) == pytest.approx(10.0)
     achieved = kinematics.body_twist(left, right, R, B)
     assert achieved.angular_z / achieved.linear_x == pytest.approx(twist.angular_z / twist.linear_x)
-    assert kinematics.wheel_speeds(Twist(0.1, 0.2), R, B, 10.0) == pytest.approx(kinematics.wheel_speeds(Twist(0.1, 0.2), R, B))
+    assert kinematics.wheel_speeds(Twist(0.1, 0.2), R, B, 10.0) == pytest.approx(
+        kinematics.wheel_speeds(Twist(0.1, 0.2), R, B)
+    )
 
 
 def test_body_twist_inverts_wheel_speeds():
@@ -51,11 +53,17 @@ def test_body_twist_inverts_wheel_speeds():
         assert (back.linear_x, back.angular_z) == pytest.approx((v, w))
 
 
-@pytest.mark.parametrize("args, error", [
-    ((None, R, B), TypeError), ((Twist(0.1, 0.0), 0.0, B), ValueError),
-    ((Twist(0.1, 0.0), R, -1.0), ValueError), ((Twist(math.nan, 0.0), R, B), ValueError),
-    ((Twist(0.1, 0.0), R, B, 0.0), ValueError), ((Twist(0.1, 0.0), "r", B), TypeError),
-])
+@pytest.mark.parametrize(
+    "args, error",
+    [
+        ((None, R, B), TypeError),
+        ((Twist(0.1, 0.0), 0.0, B), ValueError),
+        ((Twist(0.1, 0.0), R, -1.0), ValueError),
+        ((Twist(math.nan, 0.0), R, B), ValueError),
+        ((Twist(0.1, 0.0), R, B, 0.0), ValueError),
+        ((Twist(0.1, 0.0), "r", B), TypeError),
+    ],
+)
 def test_kinematics_reject_bad_input(args, error):
     with pytest.raises(error):
         kinematics.wheel_speeds(*args)
@@ -70,11 +78,21 @@ def test_kinematics_accept_numpy_scalars():
     assert left == pytest.approx(0.2 / R, rel=1e-6) and right == pytest.approx(left)
 
 
-@pytest.mark.parametrize("angle, wrapped", [
-    (0.0, 0.0), (1.0, 1.0), (-1.0, -1.0), (math.pi, math.pi), (-math.pi, math.pi),
-    (3 * math.pi / 2, -math.pi / 2), (-3 * math.pi / 2, math.pi / 2), (7.0, 7.0 - 2 * math.pi),
-    (-7.0, -7.0 + 2 * math.pi), (4 * math.pi + 0.5, 0.5),
-])
+@pytest.mark.parametrize(
+    "angle, wrapped",
+    [
+        (0.0, 0.0),
+        (1.0, 1.0),
+        (-1.0, -1.0),
+        (math.pi, math.pi),
+        (-math.pi, math.pi),
+        (3 * math.pi / 2, -math.pi / 2),
+        (-3 * math.pi / 2, math.pi / 2),
+        (7.0, 7.0 - 2 * math.pi),
+        (-7.0, -7.0 + 2 * math.pi),
+        (4 * math.pi + 0.5, 0.5),
+    ],
+)
 def test_wrap_angle_lands_in_minus_pi_exclusive_to_pi(angle, wrapped):
     assert kinematics.wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
 

@@ -13,9 +13,9 @@ from q1course import images, metrics, viz  # noqa: E402
 
 def test_mask_scores_count_pixels():
     truth = np.zeros((10, 10), np.uint8)
-    truth[0:4, 0:5] = 255            # 20 true pixels
+    truth[0:4, 0:5] = 255  # 20 true pixels
     predicted = np.zeros((10, 10), bool)
-    predicted[2:6, 0:5] = True       # 20 marked, 10 of them true
+    predicted[2:6, 0:5] = True  # 20 marked, 10 of them true
     scores = metrics.mask_scores(predicted, truth)
     assert (scores.true_positives, scores.false_positives, scores.false_negatives) == (10, 10, 10)
     assert scores.precision == 0.5 and scores.recall == 0.5 and scores.iou == pytest.approx(1 / 3)
@@ -31,7 +31,11 @@ def test_mask_scores_of_perfect_and_empty_masks():
     assert _ratios(metrics.mask_scores(mask, mask * 255)) == (1.0, 1.0, 1.0)
     empty = np.zeros((5, 5), np.uint8)
     nothing_marked = metrics.mask_scores(empty, mask)
-    assert math.isnan(nothing_marked.precision) and nothing_marked.recall == 0.0 and nothing_marked.iou == 0.0
+    assert (
+        math.isnan(nothing_marked.precision)
+        and nothing_marked.recall == 0.0
+        and nothing_marked.iou == 0.0
+    )
     assert all(math.isnan(v) for v in _ratios(metrics.mask_scores(empty, empty)))
 
 
@@ -66,9 +70,14 @@ def hand_built_images(monkeypatch):
     image[5:7, 5:7] = RED_BGR
     truth = np.zeros((100, 160), np.uint8)
     truth[40:60, 55:75] = 255
-    scenes = {"square": (image, truth, images.GroundTruth("", True, 400, 64.5, 49.5, 0.1, 2.0, 1.0)),
-              "empty": (np.full((100, 160, 3), GREY_BGR, np.uint8), np.zeros((100, 160), np.uint8),
-                        images.GroundTruth("", False, 0, None, None, -0.2, 3.0, 0.5))}
+    scenes = {
+        "square": (image, truth, images.GroundTruth("", True, 400, 64.5, 49.5, 0.1, 2.0, 1.0)),
+        "empty": (
+            np.full((100, 160, 3), GREY_BGR, np.uint8),
+            np.zeros((100, 160), np.uint8),
+            images.GroundTruth("", False, 0, None, None, -0.2, 3.0, 0.5),
+        ),
+    }
     monkeypatch.setattr(images, "names", lambda: list(scenes))
     monkeypatch.setattr(images, "load", lambda name: scenes[name][0].copy())
     monkeypatch.setattr(images, "load_mask", lambda name: scenes[name][1].copy())
@@ -77,9 +86,22 @@ def hand_built_images(monkeypatch):
 
 def test_segmentation_table_counts_pixels_of_hand_built_scenes(hand_built_images):
     square, empty = metrics.segmentation_table()
-    assert square == {"image": "square", "lighting": 1.0, "raw_px": 404, "marked_px": 400,
-                      "ball_px": 400, "precision": 0.75, "recall": 0.75, "iou": 0.6}
-    assert (empty["raw_px"], empty["marked_px"], empty["ball_px"], empty["lighting"]) == (0, 0, 0, 0.5)
+    assert square == {
+        "image": "square",
+        "lighting": 1.0,
+        "raw_px": 404,
+        "marked_px": 400,
+        "ball_px": 400,
+        "precision": 0.75,
+        "recall": 0.75,
+        "iou": 0.6,
+    }
+    assert (empty["raw_px"], empty["marked_px"], empty["ball_px"], empty["lighting"]) == (
+        0,
+        0,
+        0,
+        0.5,
+    )
     assert all(math.isnan(empty[key]) for key in ("precision", "recall", "iou"))
 
 
@@ -92,20 +114,30 @@ def test_centroid_table_of_hand_built_scenes(hand_built_images):
     # Column 59.5 on the Q1's 640x480 camera: fx = 240 / tan(24.4 deg), axis at column 319.5.
     fx = 240 / math.tan(math.radians(48.8 / 2))
     assert square["bearing_deg"] == pytest.approx(math.degrees(math.atan(260 / fx)))
-    assert math.isnan(empty["found_x"]) and math.isnan(empty["error_px"]) and math.isnan(empty["true_x"])
-    assert math.isnan(empty["bearing_deg"]) and empty["true_bearing_deg"] == pytest.approx(math.degrees(-0.2))
+    assert (
+        math.isnan(empty["found_x"])
+        and math.isnan(empty["error_px"])
+        and math.isnan(empty["true_x"])
+    )
+    assert math.isnan(empty["bearing_deg"]) and empty["true_bearing_deg"] == pytest.approx(
+        math.degrees(-0.2)
+    )
 
 
 def test_tables_cover_the_course_images():
     rows = metrics.segmentation_table()
     assert [row["image"] for row in rows] == images.names()
-    assert [row["ball_px"] for row in rows] == [images.ground_truth(n).area_px for n in images.names()]
+    assert [row["ball_px"] for row in rows] == [
+        images.ground_truth(n).area_px for n in images.names()
+    ]
     assert [row["image"] for row in metrics.centroid_table()] == images.names()
 
 
 def test_print_table_aligns_and_prints_nan_as_dash(capsys):
-    viz.print_table([{"image": "a", "x": 1.0, "y": math.nan}, {"image": "bb", "x": -0.001, "y": 2.5}],
-                    float_format={"x": ".1f"})
+    viz.print_table(
+        [{"image": "a", "x": 1.0, "y": math.nan}, {"image": "bb", "x": -0.001, "y": 2.5}],
+        float_format={"x": ".1f"},
+    )
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["image", "x", "y"]
     assert lines[2].split() == ["a", "1.0", "-"] and lines[3].split() == ["bb", "0.0", "2.50"]
@@ -124,8 +156,11 @@ def test_mask_overlay_colours():
 
 
 def test_figures_draw():
-    for figure in (viz.loop_diagram(), viz.hue_wheel(),
-                   viz.show_images([images.load("test_ball"), images.load_mask("test_ball")], ["a", "b"])):
+    for figure in (
+        viz.loop_diagram(),
+        viz.hue_wheel(),
+        viz.show_images([images.load("test_ball"), images.load_mask("test_ball")], ["a", "b"]),
+    ):
         assert figure.dpi == viz.DPI
         matplotlib.pyplot.close(figure)
     with pytest.raises(ValueError, match="titles"):
@@ -156,8 +191,11 @@ def test_sensor_noise_takes_numpy_scalars_and_names_bad_arguments():
     grey = np.full((20, 20, 3), 100, np.uint8)
     expected = metrics.add_sensor_noise(grey, 8.0, seed=1, correlation_px=1.0)
     np.testing.assert_array_equal(
-        metrics.add_sensor_noise(grey, np.float32(8.0), seed=np.int64(1), correlation_px=np.float32(1.0)),
-        expected)
+        metrics.add_sensor_noise(
+            grey, np.float32(8.0), seed=np.int64(1), correlation_px=np.float32(1.0)
+        ),
+        expected,
+    )
     with pytest.raises(ValueError, match="sigma"):
         metrics.add_sensor_noise(grey, -1)
     with pytest.raises(TypeError, match="sigma"):

@@ -1,5 +1,6 @@
 """q1course.vision against independent truths: the article's algorithm written plainly, the
-ground truth rendered with the assets, and synthetic images whose answer is known by construction."""
+ground truth rendered with the assets, and synthetic images whose answer is known by
+construction."""
 
 import json
 import math
@@ -76,7 +77,9 @@ def assert_agrees_with_article(image):
 # --- the article's algorithm ---------------------------------------------------------------------
 def test_red_is_the_articles_two_ranges():
     assert [(tuple(r.lower), tuple(r.upper)) for r in vision.RED] == [
-        ((0, 100, 100), (10, 255, 255)), ((160, 100, 100), (179, 255, 255))]
+        ((0, 100, 100), (10, 255, 255)),
+        ((160, 100, 100), (179, 255, 255)),
+    ]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -87,10 +90,18 @@ def test_find_target_agrees_with_article_on_every_asset(name):
 def test_find_target_agrees_with_article_on_synthetic_scenes():
     rng = np.random.default_rng(7)
     for _ in range(40):
-        circles = [((int(rng.integers(0, 640)), int(rng.integers(0, 480))), int(rng.integers(1, 60)),
-                    bgr_of_hsv(int(rng.choice([0, 5, 10, 12, 150, 158, 165, 175, 179])),
-                               int(rng.integers(60, 256)), int(rng.integers(60, 256))))
-                   for _ in range(int(rng.integers(0, 5)))]
+        circles = [
+            (
+                (int(rng.integers(0, 640)), int(rng.integers(0, 480))),
+                int(rng.integers(1, 60)),
+                bgr_of_hsv(
+                    int(rng.choice([0, 5, 10, 12, 150, 158, 165, 175, 179])),
+                    int(rng.integers(60, 256)),
+                    int(rng.integers(60, 256)),
+                ),
+            )
+            for _ in range(int(rng.integers(0, 5)))
+        ]
         image = scene(circles)
         noise = rng.integers(-40, 41, image.shape)
         assert_agrees_with_article(np.clip(image + noise, 0, 255).astype(np.uint8))
@@ -106,14 +117,20 @@ def test_hsv_mask_is_inrange_of_the_two_red_ranges_on_random_colours():
     np.testing.assert_array_equal(mask > 0, expected)
 
 
-@pytest.mark.parametrize("ranges", [
-    [((20, 50, 50), (40, 255, 255))],                                  # one box (yellow)
-    [((0, 100, 100), (10, 255, 255)), ((160, 80, 100), (179, 255, 255))],  # S bounds differ
-    [((0, 100, 100), (10, 255, 255)), ((30, 100, 100), (40, 255, 255)),
-     ((160, 100, 100), (179, 255, 255))],                              # hues left out: two gaps
-    [((0, 0, 0), (90, 255, 255)), ((80, 0, 0), (179, 255, 255))],      # every hue covered
-    [((100, 120, 60), (130, 255, 200)), ((125, 120, 60), (140, 255, 200))],  # overlapping boxes
-])
+@pytest.mark.parametrize(
+    "ranges",
+    [
+        [((20, 50, 50), (40, 255, 255))],  # one box (yellow)
+        [((0, 100, 100), (10, 255, 255)), ((160, 80, 100), (179, 255, 255))],  # S bounds differ
+        [
+            ((0, 100, 100), (10, 255, 255)),
+            ((30, 100, 100), (40, 255, 255)),
+            ((160, 100, 100), (179, 255, 255)),
+        ],  # hues left out: two gaps
+        [((0, 0, 0), (90, 255, 255)), ((80, 0, 0), (179, 255, 255))],  # every hue covered
+        [((100, 120, 60), (130, 255, 200)), ((125, 120, 60), (140, 255, 200))],  # overlapping boxes
+    ],
+)
 def test_hsv_mask_is_the_union_of_inrange_for_any_ranges(ranges):
     image = np.random.default_rng(1).integers(0, 256, (200, 300, 3), dtype=np.uint8)
     hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
@@ -124,9 +141,22 @@ def test_hsv_mask_is_the_union_of_inrange_for_any_ranges(ranges):
 
 
 # --- hue wrap-around ---------------------------------------------------------------------------
-@pytest.mark.parametrize("hue, is_red", [(0, True), (5, True), (10, True), (175, True), (179, True),
-                                         (160, True), (15, False), (30, False), (60, False),
-                                         (120, False), (150, False)])
+@pytest.mark.parametrize(
+    "hue, is_red",
+    [
+        (0, True),
+        (5, True),
+        (10, True),
+        (175, True),
+        (179, True),
+        (160, True),
+        (15, False),
+        (30, False),
+        (60, False),
+        (120, False),
+        (150, False),
+    ],
+)
 def test_red_wraps_around_hue_zero(hue, is_red):
     image = scene([((320, 240), 50, bgr_of_hsv(hue))])
     target = vision.find_target(image)
@@ -148,8 +178,10 @@ def test_hue_175_and_5_are_both_red_but_each_range_sees_only_one():
     assert only_high[240, 480] and not only_high[240, 160]
 
 
-@pytest.mark.parametrize("s, v, is_red", [(255, 255, True), (100, 255, True), (255, 100, True),
-                                          (90, 255, False), (255, 90, False)])
+@pytest.mark.parametrize(
+    "s, v, is_red",
+    [(255, 255, True), (100, 255, True), (255, 100, True), (90, 255, False), (255, 90, False)],
+)
 def test_pale_and_dark_reds_are_not_red(s, v, is_red):
     image = scene([((320, 240), 50, bgr_of_hsv(0, s, v))])
     assert (vision.find_target(image) is not None) == is_red
@@ -158,9 +190,9 @@ def test_pale_and_dark_reds_are_not_red(s, v, is_red):
 # --- morphology, contours, centroid --------------------------------------------------------------
 def test_open_removes_specks_narrower_than_the_kernel_and_close_fills_holes():
     mask = np.zeros((100, 100), np.uint8)
-    mask[10:14, 10:14] = 255   # a 4x4 speck: narrower than 5, opened away
-    mask[30:70, 30:70] = 255   # a 40x40 square, kept exactly...
-    mask[48:51, 48:51] = 0     # ...with a 3x3 hole, closed
+    mask[10:14, 10:14] = 255  # a 4x4 speck: narrower than 5, opened away
+    mask[30:70, 30:70] = 255  # a 40x40 square, kept exactly...
+    mask[48:51, 48:51] = 0  # ...with a 3x3 hole, closed
     cleaned = vision.clean_mask(mask)
     expected = np.zeros_like(mask)
     expected[30:70, 30:70] = 255
@@ -225,8 +257,13 @@ def test_centroid_of_a_rectangle_is_its_middle():
 
 
 def test_find_target_takes_the_largest_red_blob_and_reports_its_area():
-    image = scene([((150, 300), 20, (0, 0, 255)), ((450, 200), 45, (0, 0, 230)),
-                   ((320, 100), 60, (0, 140, 255))])  # the largest blob is orange: not red
+    image = scene(
+        [
+            ((150, 300), 20, (0, 0, 255)),
+            ((450, 200), 45, (0, 0, 230)),
+            ((320, 100), 60, (0, 140, 255)),
+        ]
+    )  # the largest blob is orange: not red
     target = vision.find_target(image)
     assert (target.x, target.y) == pytest.approx((450, 200), abs=0.01)
     assert math.pi * 44**2 < target.area < math.pi * 45**2
@@ -248,9 +285,11 @@ def test_specks_smaller_than_the_kernel_are_no_target():
     assert vision.find_target(image, kernel_size=3) is not None
 
 
-@pytest.mark.parametrize("image", [scene([]), np.zeros((480, 640, 3), np.uint8),
-                                   np.full((480, 640, 3), 255, np.uint8)],
-                         ids=["green", "black", "white"])
+@pytest.mark.parametrize(
+    "image",
+    [scene([]), np.zeros((480, 640, 3), np.uint8), np.full((480, 640, 3), 255, np.uint8)],
+    ids=["green", "black", "white"],
+)
 def test_no_red_no_target(image):
     assert vision.find_target(image) is None
 
@@ -307,8 +346,9 @@ def test_dim_light_puts_the_ball_below_the_articles_value_threshold(name):
     dark_red = [((0, 100, 20), (10, 255, 255)), ((160, 100, 20), (179, 255, 255))]
     target = vision.find_target(load(name), ranges=dark_red)
     truth = GROUND_TRUTH[name]
-    assert math.hypot(target.x - truth["centroid_x"], target.y - truth["centroid_y"]) <= \
-        _centroid_tolerance(truth["distance_m"])
+    assert math.hypot(
+        target.x - truth["centroid_x"], target.y - truth["centroid_y"]
+    ) <= _centroid_tolerance(truth["distance_m"])
 
 
 @pytest.mark.parametrize("name", LIT)
@@ -350,9 +390,9 @@ def test_strided_view_finds_the_ball_at_half_scale(ball_image):
 
 
 def test_channel_reversed_views_work(ball_image):
-    rgb = ball_image[:, :, ::-1]          # an RGB view: the ball is now blue to a BGR detector
+    rgb = ball_image[:, :, ::-1]  # an RGB view: the ball is now blue to a BGR detector
     assert vision.find_target(rgb) is None
-    back = rgb[:, :, ::-1]                # BGR again, through two negative-stride views
+    back = rgb[:, :, ::-1]  # BGR again, through two negative-stride views
     assert vision.find_target(back) == vision.find_target(ball_image)
     assert vision.find_target(np.asfortranarray(ball_image)) == vision.find_target(ball_image)
 
@@ -366,7 +406,7 @@ def test_read_only_images_work_and_inputs_are_not_modified(ball_image):
     assert annotated.flags.writeable
 
 
-# --- draw_target ------------------------------------------------------------------------------------
+# --- draw_target --------------------------------------------------------------------------------
 def test_draw_target_marks_the_centroid_green_on_a_copy(ball_image):
     target = vision.find_target(ball_image)
     annotated = vision.draw_target(ball_image, target)
@@ -387,7 +427,7 @@ def test_draw_target_rejects_what_is_not_a_target(ball_image):
         vision.draw_target(ball_image, (10, 20))
 
 
-# --- bad input: clear errors naming the argument, never an OpenCV assertion -------------------------
+# --- bad input: clear errors naming the argument, never an OpenCV assertion ----------------------
 BAD_IMAGES = [
     ("a list", [[[0, 0, 255]]], TypeError),
     ("empty", np.zeros((0, 0, 3), np.uint8), ValueError),
@@ -402,9 +442,11 @@ BAD_IMAGES = [
 
 
 @pytest.mark.parametrize("what, image, error", BAD_IMAGES, ids=[b[0] for b in BAD_IMAGES])
-@pytest.mark.parametrize("function", [vision.find_target, vision.hsv_mask,
-                                      lambda bgr: vision.draw_target(bgr, None)],
-                         ids=["find_target", "hsv_mask", "draw_target"])
+@pytest.mark.parametrize(
+    "function",
+    [vision.find_target, vision.hsv_mask, lambda bgr: vision.draw_target(bgr, None)],
+    ids=["find_target", "hsv_mask", "draw_target"],
+)
 def test_bad_images_raise_clear_errors(function, what, image, error):
     with pytest.raises(error, match="bgr") as info:
         function(image)
@@ -413,41 +455,71 @@ def test_bad_images_raise_clear_errors(function, what, image, error):
         assert "grayscale" in str(info.value)
 
 
-@pytest.mark.parametrize("kernel_size, error", [(0, ValueError), (-3, ValueError), (4, ValueError),
-                                                (2, ValueError), (2.5, TypeError), (5.0, TypeError),
-                                                ("5", TypeError), (True, TypeError), (None, TypeError)])
+@pytest.mark.parametrize(
+    "kernel_size, error",
+    [
+        (0, ValueError),
+        (-3, ValueError),
+        (4, ValueError),
+        (2, ValueError),
+        (2.5, TypeError),
+        (5.0, TypeError),
+        ("5", TypeError),
+        (True, TypeError),
+        (None, TypeError),
+    ],
+)
 def test_bad_kernel_sizes_raise_clear_errors(kernel_size, error, ball_image):
-    for call in (lambda: vision.find_target(ball_image, kernel_size=kernel_size),
-                 lambda: vision.clean_mask(np.zeros((10, 10), np.uint8), kernel_size=kernel_size)):
+    for call in (
+        lambda: vision.find_target(ball_image, kernel_size=kernel_size),
+        lambda: vision.clean_mask(np.zeros((10, 10), np.uint8), kernel_size=kernel_size),
+    ):
         with pytest.raises(error, match="kernel_size") as info:
             call()
         assert not isinstance(info.value, cv2.error)
 
 
-@pytest.mark.parametrize("mask, error", [([[0, 255]], TypeError), (np.zeros((0, 5), np.uint8), ValueError),
-                                         (np.zeros((5, 5), np.float64), TypeError),
-                                         (np.zeros((5, 5, 3), np.uint8), ValueError)])
+@pytest.mark.parametrize(
+    "mask, error",
+    [
+        ([[0, 255]], TypeError),
+        (np.zeros((0, 5), np.uint8), ValueError),
+        (np.zeros((5, 5), np.float64), TypeError),
+        (np.zeros((5, 5, 3), np.uint8), ValueError),
+    ],
+)
 def test_bad_masks_raise_clear_errors(mask, error):
     for function in (vision.clean_mask, vision.largest_blob):
         with pytest.raises(error, match="mask"):
             function(mask)
 
 
-@pytest.mark.parametrize("min_area, error", [(-1, ValueError), (float("nan"), ValueError),
-                                             (float("inf"), ValueError), ("big", TypeError), (None, TypeError)])
+@pytest.mark.parametrize(
+    "min_area, error",
+    [
+        (-1, ValueError),
+        (float("nan"), ValueError),
+        (float("inf"), ValueError),
+        ("big", TypeError),
+        (None, TypeError),
+    ],
+)
 def test_bad_min_area_raises_clear_errors(min_area, error, ball_image):
     with pytest.raises(error, match="min_area"):
         vision.find_target(ball_image, min_area=min_area)
 
 
-@pytest.mark.parametrize("ranges, error", [
-    ([], ValueError),
-    ((0, 100, 100), TypeError),                      # one triple, not (lower, upper) pairs
-    ([((0, 100), (10, 255))], ValueError),           # two values per bound
-    ([((0, 100, 100), (10, 255, 300))], ValueError),  # beyond 8 bits
-    ([((0, 100, 100), (10, 255, "x"))], TypeError),
-    (None, TypeError),
-])
+@pytest.mark.parametrize(
+    "ranges, error",
+    [
+        ([], ValueError),
+        ((0, 100, 100), TypeError),  # one triple, not (lower, upper) pairs
+        ([((0, 100), (10, 255))], ValueError),  # two values per bound
+        ([((0, 100, 100), (10, 255, 300))], ValueError),  # beyond 8 bits
+        ([((0, 100, 100), (10, 255, "x"))], TypeError),
+        (None, TypeError),
+    ],
+)
 def test_bad_ranges_raise_clear_errors(ranges, error, ball_image):
     with pytest.raises(error, match="ranges") as info:
         vision.find_target(ball_image, ranges=ranges)
