@@ -1,28 +1,15 @@
 """Target to motor command: the article's ``simple_controller`` node without ROS.
 
-The article's rule, unchanged (names kept so the code ports back to a ROS 2 node)::
+The article's rule, its names kept::
 
-    error = image_center_x - target_x                  # pixels, positive: target left of centre
-    angular.z = clamp(kp * error, -max_angular, max_angular)       # rad/s, positive: turn left
+    error = image_center_x - target_x                               # pixels, + target left
+    angular.z = clamp(kp * error, -max_angular, max_angular)        # rad/s, + turn left
     linear.x = v_fast if abs(error) < center_tolerance else v_slow  # m/s
 
-What the article leaves open is made explicit here:
-
-* **Lost target.** The article's robot keeps its last command when no target arrives (no
-  message, no callback). Here ``PController(None)`` returns a command chosen by ``on_lost``:
-  ``"search"`` (default) turns in place at ``search_rate`` rad/s towards the side where the
-  target was last seen (left if it was never seen), with ``linear_x = 0``; ``"stop"`` returns
-  a zero Twist. Searching is the default because the robot's job is to *find* and follow the
-  ball: a robot that stops when the ball leaves the image never gets it back, and one that
-  drives on blind (the article's behaviour) runs into things. Turning in place without moving
-  forward keeps the search safe. ``search_rate`` (0.5 rad/s) is slow enough that the camera
-  sees the ball on many frames while it sweeps past (at 30 Hz the image moves about 9 px per
-  frame), and a full turn takes about 12.6 s.
-* **Stopping at the ball.** The article never stops. ``stop_area`` (pixels, default ``None``,
-  the article's behaviour) sets ``linear_x = 0`` when the blob is at least that large, i.e.
-  the ball is close; steering continues so the ball stays centred.
-* **Speed limits.** Every command satisfies ``|angular_z| <= max_angular`` and
-  ``linear_x`` is one of ``0``, ``v_slow``, ``v_fast``.
+The course adds what the article leaves open: a command when there is no target (``on_lost``:
+turn in place towards where the target was last seen, or stop) and ``stop_area`` (stop driving
+when the blob is that large). Every command has ``|angular_z| <= max_angular`` and ``linear_x``
+one of 0, ``v_slow``, ``v_fast``.
 """
 
 import math
@@ -64,19 +51,19 @@ class PController:
     v_fast, v_slow : float
         Forward speed in m/s when the target is centred / not centred (article: 0.2, 0.05), >= 0.
     center_tolerance : float
-        Half-width in pixels of the band counted as "centred": ``|error| < center_tolerance``
-        (article: 30), >= 0.
+        Speed switch, pixels (article: 30), >= 0: ``v_fast`` when ``|error| <
+        center_tolerance``, else ``v_slow``. Steering acts inside the band too.
     on_lost : {"search", "stop"}
-        What to command when there is no target (see the module docstring); default "search".
+        The command without a target: "search" (default) turns in place at ``search_rate``
+        towards the side the target was last seen on (left if never seen); "stop" is a zero
+        Twist.
     search_rate : float or None
         Yaw rate in rad/s while searching, 0 < search_rate <= max_angular; ``None`` (default)
         means 0.5 rad/s, or ``max_angular`` if that is lower.
     image_center_x : float or None
-        Column in pixels that counts as straight ahead. ``None`` (default) uses the article's
-        ``image_width / 2`` (320 for 640 px). The pinhole optical axis is at
-        ``(image_width - 1) / 2`` (319.5, see :mod:`q1course.camera`); the half-pixel difference
-        is a 0.001 rad (0.05 degree) aim offset, far inside the 30 px dead-band, so fidelity to
-        the article wins. Pass ``intrinsics.cx`` for the exact axis.
+        Column in pixels that counts as straight ahead; default the article's
+        ``image_width / 2``. The pinhole axis is at ``(image_width - 1) / 2`` (pass
+        ``intrinsics.cx`` for it): half a pixel, 0.001 rad at 640 px.
     stop_area : float or None
         Blob area in pixels at or above which ``linear_x = 0`` (the ball is reached);
         ``None`` (default) never stops, like the article.
@@ -184,11 +171,9 @@ class PController:
 def article_controller(intrinsics, **overrides):
     """The article's controller for another camera: the same steering per radian of bearing.
 
-    The article's ``kp = 0.01`` rad/s per pixel and 30 px dead-band are for the Q1's camera at
-    640x480 (``fx`` = 529.08 px). A pixel spans ``1 / fx`` radians, so a camera with focal length
-    ``fx`` needs ``kp * 529.08 / fx`` and a dead-band of ``30 * fx / 529.08`` pixels to steer the
-    same; for the Q1's lens at 320x240 that is kp = 0.02 and 15 px. At 640x480 this is exactly
-    ``PController()``.
+    ``kp = 0.01 * 529.08 / fx`` rad/s per pixel and ``center_tolerance = 30 * fx / 529.08``
+    pixels, where 529.08 px is the focal length of the Q1's camera at 640x480 (the course's
+    camera model): kp = 0.02 and 15 px at 320x240, exactly ``PController()`` at 640x480.
 
     Parameters
     ----------

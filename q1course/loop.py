@@ -353,40 +353,34 @@ def _row(world, target, command):
     }
 
 
-def _checked_arguments(
-    world,
-    detector,
-    controller,
-    safety,
-    on_frame,
-    duration,
-    camera_hz,
-    latency_frames,
-    record_fps,
-    record_width,
-):
+def _check_parts(world, detector, controller, safety, on_frame):
     function("detector", detector, "bgr -> Target | None")
     function("controller", controller, "Target | None -> Twist | None")
     width = getattr(controller, "image_width", None)
     if width is not None and width != world.width:
         raise ValueError(
-            f"controller.image_width is {width} px but the world's images are "
-            f"{world.width} px wide: build the controller with "
-            f"image_width={world.width} (and scale kp by {width}/{world.width})"
+            f"controller.image_width is {width} px but the world's images are {world.width} px "
+            f"wide: build the controller with image_width={world.width} (and scale kp by "
+            f"{width}/{world.width})"
         )
     if safety is not None and not callable(getattr(safety, "step", None)):
         raise TypeError(f"safety must have a step(command, t) -> Twist method, got {safety!r}")
     if on_frame is not None:
         function("on_frame", on_frame, "(t, image, target, command)")
-    real_number("duration", duration, minimum=0, strict=True)
-    if real_number("camera_hz", camera_hz, minimum=0, strict=True) > 1 / world.timestep:
+
+
+def _check_timing(world, duration, camera_hz, latency_frames, record_fps, record_width):
+    """``duration`` (s), ``camera_hz``, ``latency_frames`` as floats, once checked."""
+    duration = real_number("duration", duration, minimum=0, strict=True)
+    camera_hz = real_number("camera_hz", camera_hz, minimum=0, strict=True)
+    if camera_hz > 1 / world.timestep:
         raise ValueError(
             f"camera_hz must be at most the physics rate {1 / world.timestep:g} Hz, "
             f"got {camera_hz!r}"
         )
-    real_number("latency_frames", latency_frames, minimum=0)
     real_number("record_fps", record_fps, minimum=0, strict=True)
     integer("record_width", record_width, minimum=16, maximum=1280)
+    return duration, camera_hz, real_number("latency_frames", latency_frames, minimum=0)
 
 
 def follow(
@@ -416,7 +410,8 @@ def follow(
         ``bgr image (H, W, 3) uint8 -> Target | None`` (anything with ``.x``, ``.y`` in pixels);
         default :func:`q1course.vision.find_target`.
     controller : callable or None
-        ``Target | None -> Twist | None``; ``None`` returned keeps the last command (as in ROS).
+        ``Target | None -> Twist | None``; ``None`` (nothing published) keeps the last command
+        on the wheels, like a driver without a command timeout.
         Default :func:`~q1course.controller.article_controller` for the world's camera. Its
         ``reset()``, if any, is called first; its ``image_width``, if any, must be the world's.
     duration : float
@@ -452,20 +447,10 @@ def follow(
     instance_of("world", world, sim.World, "a q1course.sim.World")
     if controller is None:
         controller = article_controller(world.intrinsics)
-    _checked_arguments(
-        world,
-        detector,
-        controller,
-        safety,
-        on_frame,
-        duration,
-        camera_hz,
-        latency_frames,
-        record_fps,
-        record_width,
+    _check_parts(world, detector, controller, safety, on_frame)
+    duration, camera_hz, latency_frames = _check_timing(
+        world, duration, camera_hz, latency_frames, record_fps, record_width
     )
-    duration, camera_hz = float(duration), float(camera_hz)
-    latency_frames = float(latency_frames)
     observers = [] if on_frame is None else [on_frame]
     if record:
         from q1course.replay import Recorder  # not at the top: replay imports this module
@@ -491,7 +476,7 @@ def follow(
             watch.lap("detect")
             published = controller(target)
             if published is not None:
-                command = _checked_twist(published, "controller")
+                command = published = _checked_twist(published, "controller")
             if safety is not None:
                 command = _checked_twist(safety.step(published, world.time), "safety.step")
             wheels.send(k, command)
