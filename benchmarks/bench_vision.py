@@ -21,7 +21,7 @@ import article
 import cv2
 import numpy as np
 
-from q1course import ASSETS, vision
+from q1course import ASSETS, _checks, vision
 
 article_detector = article.detector
 
@@ -102,8 +102,8 @@ def bench_detector(repeats):
             hsv_ours.append(times[pair.index(our_mask)])
             hsv_plain.append(times[pair.index(plain_mask)])
             start = time.perf_counter()
-            vision._check_bgr(image), vision._check_ranges(vision.RED)
-            vision._check_kernel_size(5), vision._check_min_area(0.0)
+            _checks.bgr_image("bgr", image), vision._check_ranges(vision.RED)
+            vision._check_kernel_size(5), _checks.real_number("min_area", 0.0, minimum=0)
             checks.append(time.perf_counter() - start)
     ours_ms, plain_ms = _median_ms(ours), _median_ms(plain)
     print(
