@@ -1,8 +1,9 @@
 """Q1 Vision-Control Lab: the camera-to-motor loop of a small robot, one module per stage.
 
     sim.World --BGR image--> vision.find_target --Target | None--> controller.PController
-        --Twist--> loop (differential drive) --wheel speeds--> sim.World
+        --Twist--> kinematics.wheel_speeds --wheel speeds--> sim.World
 
+``loop.follow`` runs it frame by frame and records an ``Episode``.
 ``analysis`` holds the linear models of this loop (python-control). Import the stage you need,
 e.g. ``from q1course import vision``; only ``sim`` and what uses it load MuJoCo.
 """
@@ -13,5 +14,5 @@ __version__ = "0.1.0"
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 """What q1course needs at run time, installed with it: ``models/`` (MuJoCo), ``images/`` (test
-images and their ground truth), ``config/``. The repository's top-level ``assets/`` holds only the
-tools that make them."""
+images and their ground truth), ``config/``. The repository's top-level ``assets/`` holds only
+what the repository needs (the tool that renders the images, JupyterLab's settings)."""
