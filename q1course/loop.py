@@ -92,8 +92,9 @@ class Episode:
     frame_times : ndarray or None
         Simulated times (s) of the recorded frames.
     stage_seconds : dict
-        Wall-clock seconds spent per stage (``render``, ``detect``, ``control``, ``physics``,
-        ``record``, ``bookkeeping``) — machine-dependent, so not part of the episode's result.
+        Wall-clock seconds per stage: ``render``, ``detect``, ``control`` (controller and
+        safety), ``physics``, ``record`` (recording and ``on_frame``), ``bookkeeping``.
+        Machine-dependent, so not part of the episode's result.
     """
 
     time: np.ndarray
