@@ -12,6 +12,7 @@ from functools import lru_cache
 import cv2
 
 from q1course import ASSETS
+from q1course._checks import one_of
 
 IMAGES = ASSETS / "images"
 
@@ -60,15 +61,15 @@ def names():
 def ground_truth(name):
     """The :class:`GroundTruth` of test image ``name``."""
     table = _truth_table()
-    if name not in table:
-        raise ValueError(f"name must be one of the test images {list(table)}, got {name!r}")
-    return table[name]
+    return table[one_of("name", name, table)]
 
 
 def _read(path, flags):
     image = cv2.imread(str(path), flags)
     if image is None:  # cv2.imread says nothing when a file is missing or unreadable
-        raise FileNotFoundError(f"test image {path} is missing or unreadable: run python assets/render_images.py")
+        raise FileNotFoundError(
+            f"test image {path} is missing or unreadable: run python assets/render_images.py"
+        )
     return image
 
 

@@ -14,15 +14,30 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def render_images():
-    spec = importlib.util.spec_from_file_location("render_images", ROOT / "assets" / "render_images.py")
+    spec = importlib.util.spec_from_file_location(
+        "render_images", ROOT / "assets" / "render_images.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
 def test_every_scene_listed_has_its_files():
-    expected = {"test_ball", "near", "far", "left", "right", "half_out", "dim", "bright", "second_red",
-                "orange", "magenta", "occluded", "no_ball"}
+    expected = {
+        "test_ball",
+        "near",
+        "far",
+        "left",
+        "right",
+        "half_out",
+        "dim",
+        "bright",
+        "second_red",
+        "orange",
+        "magenta",
+        "occluded",
+        "no_ball",
+    }
     assert set(images.names()) == expected
     for name in expected:
         assert images.load(name).shape == (480, 640, 3)
@@ -65,5 +80,5 @@ def test_scenes_are_what_their_names_say():
 
 
 def test_unknown_image_names_are_refused():
-    with pytest.raises(ValueError, match="name must be one of the test images"):
+    with pytest.raises(ValueError, match="name must be one of"):
         images.load("banana")
