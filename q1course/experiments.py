@@ -30,7 +30,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     Parameters
     ----------
     world : sim.World
-        Any scenario but ``"moving"``; it is reset, then robot and ball are placed.
+        Any scenario but ``"moving"``; it is reset, then robot and ball are placed (and, for
+        ``"distractor"``, the props around them).
     bearing : float
         Initial bearing of the ball in radians; keep it inside the field of view.
     kp : float or None
@@ -61,6 +62,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     world.reset()
     world.place_robot(0.0, 0.0, 0.0)
     world.place_ball(distance * math.cos(bearing), distance * math.sin(bearing))
+    if world.scenario == "distractor":
+        world.place_distractors()  # around the new pose, not where reset() put them
     return follow(world, controller=controller, duration=duration, camera_hz=camera_hz,
                   latency_frames=latency_frames)
 

@@ -31,6 +31,7 @@ _CAMERA = "q1_camera"
 _TOP_CAMERA = "top"
 _PARKED = np.array([0.0, 0.0, -1.0])  # under the floor: invisible from above, touching nothing
 _PLACEABLE = ARENA_HALF_SIZE - 0.3  # keep robot and ball this far inside the walls, metres
+_PATH_LIMIT = ARENA_HALF_SIZE - 0.1  # the moving ball's path stays this far inside the walls, metres
 
 
 @dataclass(frozen=True)
@@ -171,12 +172,17 @@ class World:
         raise RuntimeError("could not place the ball inside the arena")  # unreachable for this arena
 
     def _start_path(self, rng):
-        """An ellipse through the ball's start, travelled at about 0.1 m/s."""
+        """An ellipse through the ball's start, inside the walls, travelled at about 0.1 m/s."""
         start = self.ball_position()[:2]
-        radius = rng.uniform(0.4, 0.7, 2)
-        phase = rng.uniform(0, 2 * math.pi)
-        center = start - radius * np.array([math.cos(phase), math.sin(phase)])
-        center = np.clip(center, -_PLACEABLE + radius, _PLACEABLE - radius)
+        for _ in range(100):
+            radius = rng.uniform(0.4, 0.7, 2)
+            phase = rng.uniform(0, 2 * math.pi)
+            center = start - radius * np.array([math.cos(phase), math.sin(phase)])
+            # Redraw rather than move the centre: a moved ellipse would no longer pass the start.
+            if np.all(np.abs(center) + radius <= _PATH_LIMIT):
+                break
+        else:
+            raise RuntimeError("could not fit the ball's path inside the arena")  # unreachable here
         direction = rng.choice([-1.0, 1.0])
         self._path = (center, radius, phase, direction * 0.1 / radius.mean())
         self._move_ball_target()
@@ -188,6 +194,15 @@ class World:
         angle = phase + rate * self.data.time
         xy = center + radius * np.array([math.cos(angle), math.sin(angle)])
         self.data.mocap_pos[self._ball_target] = [xy[0], xy[1], BALL_RADIUS]
+
+    def place_distractors(self):
+        """Stand the distractor scenario's props in view of the robot where it stands now.
+
+        Orange and magenta boxes beside the ball and a smaller red block behind it (seeded by the
+        world's seed). Call it after moving robot or ball, or the props stay where the old pose
+        had them, possibly in view and in the way.
+        """
+        self._place_distractors(np.random.default_rng([self.seed, 1]), self.robot_pose())
 
     def _place_distractors(self, rng, robot):
         """Orange and magenta boxes beside the ball and a smaller red block behind it, all in view."""
@@ -236,6 +251,7 @@ class World:
         if name not in self._props:
             raise ValueError(f"name must be one of {PROPS}, got {name!r}")
         self.data.mocap_pos[self._props[name]] = _PARKED
+        mujoco.mj_forward(self.model, self.data)
 
     def set_lighting(self, scale):
         """Scale every light's brightness by ``scale`` (1.0 is the default lighting)."""
@@ -286,16 +302,23 @@ class World:
         return tuple(commanded)
 
     def step(self, duration):
-        """Advance the physics by ``duration`` seconds (whole steps, at least one)."""
+        """Advance the physics by ``duration`` seconds (whole steps, at least one).
+
+        Afterwards positions, the camera pose and everything rendered are those of the new time
+        (``mj_step`` leaves them at the state before its last integration).
+        """
         if not (isinstance(duration, (int, float, np.number)) and np.isfinite(duration) and duration >= 0):
             raise ValueError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
         steps = max(1, round(duration / self.timestep))
         if self._path is None:
             mujoco.mj_step(self.model, self.data, nstep=steps)
-            return
-        for _ in range(steps):
-            self._move_ball_target()
-            mujoco.mj_step(self.model, self.data)
+        else:
+            for _ in range(steps):
+                self._move_ball_target()
+                mujoco.mj_step(self.model, self.data)
+        # Recomputes what mj_step derived from the old state; the next mj_step would anyway, so
+        # the trajectory is unchanged (bit for bit) and only what is seen is up to date.
+        mujoco.mj_forward(self.model, self.data)
 
     # --- rendering ---------------------------------------------------------------------------
     def _renderer(self, height, width):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from q1course import _gl, camera
-from q1course.sim import BALL_RADIUS, PROPS, World
+from q1course.sim import ARENA_HALF_SIZE, BALL_RADIUS, PROPS, World
 
 
 @pytest.fixture(scope="module")
@@ -154,10 +154,68 @@ def test_distractor_scenario_shows_props_without_hiding_the_ball():
         with_props = (w.ball_mask() > 0).sum()
         image = w.render()
         for name in PROPS:
-            w.hide_prop(name)
-        mujoco.mj_forward(w.model, w.data)
+            w.hide_prop(name)  # takes effect at once, without a step
         assert (w.ball_mask() > 0).sum() == with_props
         assert not np.array_equal(w.render(), image)  # the props were in view
+
+
+def test_hiding_a_prop_takes_effect_without_a_step():
+    with World(seed=0, width=160, height=120) as w:
+        empty = w.render()
+        pose = w.robot_pose()
+        w.place_prop("orange_box", pose.x + 0.6 * math.cos(pose.yaw), pose.y + 0.6 * math.sin(pose.yaw))
+        assert not np.array_equal(w.render(), empty)  # in view
+        w.hide_prop("orange_box")
+        np.testing.assert_array_equal(w.data.geom("orange_box").xpos, [0.0, 0.0, -1.0])
+        np.testing.assert_array_equal(w.render(), empty)
+
+
+def _camera_from_qpos(w):
+    """The camera's position and heading from the robot's joint position (qpos) alone."""
+    q = w.data.qpos[w.model.joint("q1_root").qposadr[0]:][:7]
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, q[3:7])
+    position = q[:3] + rotation.reshape(3, 3) @ w.model.camera("q1_camera").pos
+    return position, w.robot_pose().yaw
+
+
+def test_after_a_step_the_camera_sees_the_new_state():
+    with World(seed=0, width=160, height=120) as w:
+        w.place_robot(0.0, 0.0, 0.0)
+        w.place_ball(1.0, 0.1)
+        _drive(w, -3.0, 3.0, 0.5)  # turning at about 1 rad/s: one 2 ms step is 0.002 rad
+        position, yaw = _camera_from_qpos(w)
+        np.testing.assert_allclose(w.data.cam_xpos[w.model.camera("q1_camera").id], position, atol=1e-9)
+        ball = w.ball_position()
+        expected = math.atan2(ball[1] - position[1], ball[0] - position[0]) - yaw
+        assert w.ball_bearing() == pytest.approx(expected, abs=1e-4)  # the robot tilts by ~1e-4 rad
+        # The image is the one a fresh world placed in exactly this state renders.
+        with World(seed=0, width=160, height=120) as fresh:
+            fresh.data.qpos[:] = w.data.qpos
+            mujoco.mj_forward(fresh.model, fresh.data)
+            np.testing.assert_array_equal(w.render(), fresh.render())
+
+
+@pytest.mark.parametrize("seed", [2, 7, 14])  # 7 and 14: paths near the walls
+def test_moving_ball_starts_where_the_seed_puts_it_and_stays_inside(seed):
+    with World(seed=seed, scenario="static", width=64, height=48) as still:
+        seeded = still.ball_position()
+    with World(seed=seed, scenario="moving", width=64, height=48) as w:
+        np.testing.assert_allclose(w.ball_position(), seeded, atol=1e-12)
+        for _ in range(45):  # a whole lap: radii 0.4-0.7 m at 0.1 m/s take at most 44 s
+            w.step(1.0)
+            assert np.abs(w.ball_position()[:2]).max() < ARENA_HALF_SIZE - BALL_RADIUS  # clear of the walls
+
+
+def test_moving_ball_rolls_instead_of_sliding():
+    with World(seed=2, scenario="moving", width=64, height=48) as w:
+        w.step(1.0)
+        dof = w.model.joint("ball_root").dofadr[0]
+        velocity, spin = w.data.qvel[dof:dof + 3], w.data.qvel[dof + 3:dof + 6]
+        contact = velocity + np.cross(spin, [0.0, 0.0, -BALL_RADIUS])  # the point touching the floor
+        speed = np.linalg.norm(velocity[:2])
+        assert speed > 0.05
+        assert np.linalg.norm(contact[:2]) < 0.2 * speed  # rolling: the contact point nearly at rest
 
 
 def test_dimming_the_light_darkens_the_floor(world):
