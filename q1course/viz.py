@@ -195,7 +195,8 @@ def print_table(rows, columns=None, float_format=".2f"):
     ----------
     rows : list of dict
     columns : list of str, optional
-        Which keys to print, in order (default: the first row's keys).
+        Which keys to print, in order (default: the first row's keys). A ``"\n"`` in a key
+        splits its header over lines, which keeps columns narrow.
     float_format : str or dict
         Format spec for floats, or a dict of spec per column (others use ``".2f"``).
     """
@@ -204,12 +205,21 @@ def print_table(rows, columns=None, float_format=".2f"):
         print("(no rows)")
         return
     columns = list(columns or rows[0])
+    missing = [column for column in columns if any(column not in row for row in rows)]
+    if missing:
+        raise ValueError(f"columns must be keys of every row; missing: {missing}")
     specs = float_format if isinstance(float_format, dict) else {}
     default = ".2f" if isinstance(float_format, dict) else float_format
     cells = [[_format(row[column], specs.get(column, default)) for column in columns] for row in rows]
-    widths = [max(len(column), *(len(line[i]) for line in cells)) for i, column in enumerate(columns)]
+    headers = [column.split("\n") for column in columns]
+    depth = max(len(lines) for lines in headers)
+    headers = [[""] * (depth - len(lines)) + lines for lines in headers]  # bottom-aligned
+    widths = [max(*(len(line) for line in header), *(len(line[i]) for line in cells))
+              for i, header in enumerate(headers)]
     aligned = [str.ljust if isinstance(rows[0][column], str) else str.rjust for column in columns]
-    print("  ".join(align(column, width) for column, width, align in zip(columns, widths, aligned)))
+    for level in range(depth):
+        print("  ".join(align(header[level], width)
+                        for header, width, align in zip(headers, widths, aligned)))
     print("  ".join("-" * width for width in widths))
     for line in cells:
         print("  ".join(align(cell, width) for cell, width, align in zip(line, widths, aligned)))
