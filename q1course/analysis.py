@@ -7,6 +7,11 @@ gain is ``K = kp * fx`` (1/s) and, with a camera-to-command latency ``tau`` (s),
 
     L(s) = K * exp(-tau * s) / s
 
+The model turns the robot about its camera. The course's Q1 turns about its wheel axle with the
+camera 0.085 m ahead, so a turn also moves the camera sideways and the true loop gain is
+``K * d / (d - 0.085)`` for a target ``d`` metres from the axle (+6 % at 1.5 m, twice at 0.17 m);
+:func:`simulate_heading` makes the same simplification.
+
 Closed forms for this loop (the tests check the functions below against them): gain crossover
 ``omega_c = K`` rad/s, phase margin ``90 - K * tau * 180 / pi`` degrees, stable for
 ``K < pi / (2 * tau)``. Sampled at the camera rate with a zero-order hold and no extra delay,

@@ -161,9 +161,15 @@ def run_many(scenario, seeds, controller=None, width=320, height=240, duration=2
     **follow_kwargs
         Passed to :func:`follow` (``stop_when_reached``, ``latency_frames``, ``detector`` ...).
     """
+    seeds = list(seeds)
+    if not seeds:
+        return []
     episodes = []
-    for seed in seeds:
-        with sim.World(seed=seed, scenario=scenario, width=width, height=height) as world:
+    # One world, reset per seed: the same episodes as a new World(seed) each, without loading the
+    # model and creating a renderer (~0.2 s) every time.
+    with sim.World(seed=seeds[0], scenario=scenario, width=width, height=height) as world:
+        for seed in seeds:
+            world.reset(seed)
             episodes.append(follow(world, controller=controller, duration=duration, **follow_kwargs))
     return episodes
 

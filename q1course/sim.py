@@ -31,7 +31,7 @@ _CAMERA = "q1_camera"
 _TOP_CAMERA = "top"
 _PARKED = np.array([0.0, 0.0, -1.0])  # under the floor: invisible from above, touching nothing
 _PLACEABLE = ARENA_HALF_SIZE - 0.3  # keep robot and ball this far inside the walls, metres
-_PATH_LIMIT = ARENA_HALF_SIZE - 0.1  # the moving ball's path stays this far inside the walls, metres
+_PATH_LIMIT = ARENA_HALF_SIZE - 0.1  # the moving ball's path keeps this far inside the walls, m
 
 
 @dataclass(frozen=True)

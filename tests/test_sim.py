@@ -163,7 +163,8 @@ def test_hiding_a_prop_takes_effect_without_a_step():
     with World(seed=0, width=160, height=120) as w:
         empty = w.render()
         pose = w.robot_pose()
-        w.place_prop("orange_box", pose.x + 0.6 * math.cos(pose.yaw), pose.y + 0.6 * math.sin(pose.yaw))
+        ahead = (pose.x + 0.6 * math.cos(pose.yaw), pose.y + 0.6 * math.sin(pose.yaw))
+        w.place_prop("orange_box", *ahead)
         assert not np.array_equal(w.render(), empty)  # in view
         w.hide_prop("orange_box")
         np.testing.assert_array_equal(w.data.geom("orange_box").xpos, [0.0, 0.0, -1.0])
@@ -185,7 +186,8 @@ def test_after_a_step_the_camera_sees_the_new_state():
         w.place_ball(1.0, 0.1)
         _drive(w, -3.0, 3.0, 0.5)  # turning at about 1 rad/s: one 2 ms step is 0.002 rad
         position, yaw = _camera_from_qpos(w)
-        np.testing.assert_allclose(w.data.cam_xpos[w.model.camera("q1_camera").id], position, atol=1e-9)
+        camera_id = w.model.camera("q1_camera").id
+        np.testing.assert_allclose(w.data.cam_xpos[camera_id], position, atol=1e-9)
         ball = w.ball_position()
         expected = math.atan2(ball[1] - position[1], ball[0] - position[0]) - yaw
         assert w.ball_bearing() == pytest.approx(expected, abs=1e-4)  # the robot tilts by ~1e-4 rad
@@ -204,7 +206,8 @@ def test_moving_ball_starts_where_the_seed_puts_it_and_stays_inside(seed):
         np.testing.assert_allclose(w.ball_position(), seeded, atol=1e-12)
         for _ in range(45):  # a whole lap: radii 0.4-0.7 m at 0.1 m/s take at most 44 s
             w.step(1.0)
-            assert np.abs(w.ball_position()[:2]).max() < ARENA_HALF_SIZE - BALL_RADIUS  # clear of the walls
+            # clear of the walls
+            assert np.abs(w.ball_position()[:2]).max() < ARENA_HALF_SIZE - BALL_RADIUS
 
 
 def test_moving_ball_rolls_instead_of_sliding():
@@ -212,10 +215,10 @@ def test_moving_ball_rolls_instead_of_sliding():
         w.step(1.0)
         dof = w.model.joint("ball_root").dofadr[0]
         velocity, spin = w.data.qvel[dof:dof + 3], w.data.qvel[dof + 3:dof + 6]
-        contact = velocity + np.cross(spin, [0.0, 0.0, -BALL_RADIUS])  # the point touching the floor
+        contact = velocity + np.cross(spin, [0.0, 0.0, -BALL_RADIUS])  # the point on the floor
         speed = np.linalg.norm(velocity[:2])
         assert speed > 0.05
-        assert np.linalg.norm(contact[:2]) < 0.2 * speed  # rolling: the contact point nearly at rest
+        assert np.linalg.norm(contact[:2]) < 0.2 * speed  # rolling: the contact nearly at rest
 
 
 def test_dimming_the_light_darkens_the_floor(world):

@@ -37,8 +37,8 @@
       <geom name="ball" type="sphere" size="0.04" mass="0.06" rgba="0.8 0.06 0.05 1"
             condim="6" friction="0.8 0.005 0.002"/>
     </body>
-    <!-- Moves the ball along a path in the "moving" scenario, through a soft leash on its centre (off
-         by default): a connect, not a weld, so the ball may turn and rolls instead of sliding. -->
+    <!-- Moves the ball along a path in the "moving" scenario, through a soft leash on its centre
+         (off by default): a connect, not a weld, so the ball may turn and rolls, not slides. -->
     <body name="ball_target" mocap="true" pos="1.5 0 0.04"/>
 
     <!-- Props, mocap (static, but placeable). -->
@@ -57,6 +57,7 @@
   </worldbody>
 
   <equality>
-    <connect name="ball_leash" body1="ball_target" body2="ball" anchor="0 0 0" active="false" solref="0.08 1"/>
+    <connect name="ball_leash" body1="ball_target" body2="ball" anchor="0 0 0" active="false"
+             solref="0.08 1"/>
   </equality>
 </mujoco>
