@@ -30,7 +30,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     Parameters
     ----------
     world : sim.World
-        Any scenario but ``"moving"``; it is reset, then robot and ball are placed.
+        Any scenario but ``"moving"``; it is reset, then robot and ball are placed (and, for
+        ``"distractor"``, the props around them).
     bearing : float
         Initial bearing of the ball in radians; keep it inside the field of view.
     kp : float or None
@@ -61,6 +62,8 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     world.reset()
     world.place_robot(0.0, 0.0, 0.0)
     world.place_ball(distance * math.cos(bearing), distance * math.sin(bearing))
+    if world.scenario == "distractor":
+        world.place_distractors()  # around the new pose, not where reset() put them
     return follow(world, controller=controller, duration=duration, camera_hz=camera_hz,
                   latency_frames=latency_frames)
 
@@ -158,9 +161,15 @@ def run_many(scenario, seeds, controller=None, width=320, height=240, duration=2
     **follow_kwargs
         Passed to :func:`follow` (``stop_when_reached``, ``latency_frames``, ``detector`` ...).
     """
+    seeds = list(seeds)
+    if not seeds:
+        return []
     episodes = []
-    for seed in seeds:
-        with sim.World(seed=seed, scenario=scenario, width=width, height=height) as world:
+    # One world, reset per seed: the same episodes as a new World(seed) each, without loading the
+    # model and creating a renderer (~0.2 s) every time.
+    with sim.World(seed=seeds[0], scenario=scenario, width=width, height=height) as world:
+        for seed in seeds:
+            world.reset(seed)
             episodes.append(follow(world, controller=controller, duration=duration, **follow_kwargs))
     return episodes
 
