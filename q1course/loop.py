@@ -363,7 +363,7 @@ def _record_camera(image, target, size, t, twist):
 
 def follow(world, detector=vision.find_target, controller=None, duration=20.0, camera_hz=30.0,
            latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0, record_width=320,
-           progress=False):
+           progress=False, safety=None):
     """Run the camera -> detector -> controller -> wheels loop on ``world`` and record it.
 
     The run starts from the world's current state (``sim.World(seed=...)`` places robot and ball;
@@ -400,6 +400,11 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
         need); the top view is as high as they are.
     progress : bool
         Show a tqdm progress bar on stderr (for the command line, not for notebooks).
+    safety : object or None
+        Sits between controller and wheels (keyword only): each frame ``safety.step(command, t)``
+        gets the controller's fresh Twist (``None`` when it published nothing) and the world's
+        time in seconds, and its Twist is what reaches the wheels and is recorded; e.g. a
+        :class:`q1course.safety.SafetyLayer`. ``reset()``, if it has one, is called first.
 
     Returns
     -------
@@ -433,6 +438,11 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
     record_every = max(1, round(camera_hz / record_fps))
     if hasattr(controller, "reset"):
         controller.reset()
+    if safety is not None:
+        if not callable(getattr(safety, "step", None)):
+            raise TypeError(f"safety must have step(command, t) -> Twist, got {safety!r}")
+        if hasattr(safety, "reset"):
+            safety.reset()
 
     n = int(round(duration * camera_hz))
     rows = {name: np.full(n, np.nan) for name in _PER_TICK}
@@ -469,8 +479,11 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
             target = _check_target(detector(image))
             t2 = clock()
             published = controller(target)
-            if published is not None:
-                command = _check_twist(published)
+            fresh = None if published is None else _check_twist(published)
+            if safety is not None:
+                command = _check_twist(safety.step(fresh, world.time))
+            elif fresh is not None:
+                command = fresh
             pending.append((round((k + latency_frames) * per_frame), command))
             t3 = clock()
             pose, ball = world.robot_pose(), world.ball_position()
