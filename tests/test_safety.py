@@ -62,10 +62,10 @@ def test_the_estop_latches_until_reset_and_reset_waits_for_a_fresh_command():
 
 def test_random_command_streams_never_break_the_limits():
     rng = np.random.default_rng(8)
-    for trial in range(30):
-        limits = dict(max_linear=rng.uniform(0.05, 0.5), max_angular=rng.uniform(0.2, 3),
-                      max_linear_accel=rng.uniform(0.1, 2), max_angular_accel=rng.uniform(0.5, 20),
-                      timeout=rng.uniform(0.05, 1))
+    for _ in range(30):
+        limits = {"max_linear": rng.uniform(0.05, 0.5), "max_angular": rng.uniform(0.2, 3),
+                  "max_linear_accel": rng.uniform(0.1, 2), "max_angular_accel": rng.uniform(0.5, 20),
+                  "timeout": rng.uniform(0.05, 1)}
         layer = SafetyLayer(**limits)
         t, previous, stopped = 0.0, (0.0, 0.0), False
         last_fresh = None
@@ -79,7 +79,6 @@ def test_random_command_streams_never_break_the_limits():
             if roll < 0.02:
                 layer.reset()
                 stopped, previous, last_fresh = False, (0.0, 0.0), None
-                dt = 0.0
             command = None if roll < 0.3 else Twist(*rng.normal(0, 2, size=2))
             dt = 0.0 if layer._last_step is None else t - layer._last_step
             out = layer.step(command, t)
