@@ -34,6 +34,7 @@ from q1course._checks import real_number
 from q1course.controller import Twist
 
 _log = logging.getLogger(__name__)
+_log.addHandler(logging.NullHandler())  # silent unless the application configures logging
 
 
 def _toward(current, target, step):
