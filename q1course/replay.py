@@ -145,11 +145,40 @@ def _parser():
                              "(default the article's 0.01 at 640 px, scaled to --width)")
     parser.add_argument("--stop-area", type=_arg_positive, default=None,
                         help="stop driving when the blob is this many pixels (default never, like the article)")
-    parser.add_argument("--on-lost", choices=("search", "stop"), default="search",
+    parser.add_argument("--on-lost", choices=("search", "stop"), default=None,
                         help="what to do without a target (default search)")
+    parser.add_argument("--params", default=None, metavar="FILE",
+                        help="a ROS 2 parameters file (like q1course/assets/config/"
+                             "q1_follower.yaml): detector, controller and safety layer from it; "
+                             "--kp, --stop-area and --on-lost override it")
     parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
     parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
     return parser
+
+
+def _stages_from(args, parser):
+    """Detector, controller and safety layer from ``--params`` (None after printing an error)."""
+    from q1course import params
+
+    try:
+        loaded = params.load(args.params)
+        given = (("kp", args.kp), ("stop_area", args.stop_area), ("on_lost", args.on_lost))
+        overrides = {key: value for key, value in given if value is not None}
+        if overrides:
+            loaded = loaded.replace("simple_controller", **overrides)
+    except (params.ParameterError, FileNotFoundError) as error:
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --params: {error}", file=sys.stderr)
+        return None
+    width = loaded.simple_controller["image_width"]
+    if width != args.width:
+        parser.print_usage(sys.stderr)
+        print(f"q1course follow: error: --params: simple_controller.image_width is {width} px but "
+              f"--width is {args.width}: give --width {width} or a file for this camera",
+              file=sys.stderr)
+        return None
+    return {"detector": loaded.detector(), "controller": loaded.controller(),
+            "safety": loaded.safety()}
 
 
 def main(argv=None):
@@ -171,13 +200,19 @@ def main(argv=None):
         parser.print_usage(sys.stderr)
         print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
         return 2
+    stages = {}
+    if args.params is not None:
+        stages = _stages_from(args, parser)
+        if stages is None:
+            return 2
     with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
         overrides = {} if args.kp is None else {"kp": args.kp}
-        controller = article_controller(world.intrinsics, on_lost=args.on_lost, stop_area=args.stop_area,
-                                        **overrides)
+        controller = stages.pop("controller", None) or article_controller(
+            world.intrinsics, on_lost=args.on_lost or "search", stop_area=args.stop_area,
+            **overrides)
         episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
                          latency_frames=args.latency_frames, record=not args.no_video,
-                         record_fps=min(args.fps, args.camera_hz), progress=True)
+                         record_fps=min(args.fps, args.camera_hz), progress=True, **stages)
     print(episode.summary_text())
     if not args.no_video:
         write_video(episode, out)

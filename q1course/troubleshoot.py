@@ -169,7 +169,7 @@ def trace_command(episode, wheel_radius, track_width, moving=0.01):
     as_asked = np.all(np.abs(got - asked) <= 0.05 * np.abs(asked) + 1e-6, axis=1)
     stages = [
         ("detector: target seen", ~episode.lost),
-        ("controller -> /cmd_vel: command not zero", commanded),
+        ("/cmd_vel to the wheels (after any safety layer): not zero", commanded),
         ("wheels: the speed the command asks for", commanded & as_asked),
         (f"robot: moving faster than {moving:g} m/s", speed > moving),
     ]
