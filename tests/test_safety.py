@@ -140,3 +140,9 @@ def test_in_the_loop_a_silent_controller_stops_the_robot():
     assert np.all(step <= 0.5 * np.diff(with_layer.time) + 1e-9)  # the acceleration limit
     speed = np.hypot(np.diff(with_layer.robot_x), np.diff(with_layer.robot_y)) * 30
     assert speed[-15:].max() < 0.001  # and the robot really stands still (ground truth)
+
+
+def test_follow_refuses_a_safety_without_step():
+    with sim.World(seed=3, width=32, height=24) as world, pytest.raises(
+            TypeError, match=r"safety must have step\(command, t\)"):
+        loop.follow(world, duration=0.1, safety=lambda command, t: command)  # no .step
