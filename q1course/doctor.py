@@ -67,7 +67,7 @@ def run_checks():
                             f"640x480 frame in {elapsed * 1e3:.1f} ms"))
         checks.append(Check("red ball detected in the first frame", seen and target is not None,
                             "no target" if target is None else f"at pixel ({target.x:.0f}, {target.y:.0f})"))
-        from q1course import troubleshoot  # lesson 8: the shipped model's masses, inertias, timestep, gain
+        from q1course import troubleshoot  # lesson 8: masses, inertias, timestep, gain
 
         checks += [Check(*finding) for finding in troubleshoot.doctor_checks()]
     except Exception as error:  # the doctor reports any failure instead of crashing

@@ -126,7 +126,8 @@ class HealthMonitor:
                          "something", row["time"])
             self._saturated_since = math.inf  # once per stall
         if row["tilt"] > 20 and (len(self._rows) < 2 or self._rows[-2]["tilt"] <= 20):
-            _log.warning("tilt %.0f deg at t = %.2f s: the robot is tipping", row["tilt"], row["time"])
+            _log.warning("tilt %.0f deg at t = %.2f s: the robot is tipping", row["tilt"],
+                         row["time"])
         if row["battery_voltage"] < 7.0 and (len(self._rows) < 2 or
                                              self._rows[-2]["battery_voltage"] >= 7.0):
             _log.warning("battery low: %.2f V", row["battery_voltage"])

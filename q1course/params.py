@@ -98,7 +98,8 @@ class ParameterError(ValueError):
     """A parameters file that cannot be used; ``key`` (``node.name``), ``value`` and ``line``."""
 
     def __init__(self, message, key=None, value=None, line=None, source=None):
-        where = f"{source}, line {line}: " if line is not None else (f"{source}: " if source else "")
+        where = (f"{source}, line {line}: " if line is not None else
+                 f"{source}: " if source else "")
         super().__init__(where + message)
         self.key, self.value, self.line = key, value, line
 
@@ -164,7 +165,8 @@ def _lines(text):
             lines[(node_key.value, section_key.value)] = section_key.start_mark.line + 1
             if isinstance(section, yaml.MappingNode):
                 for key, value in section.value:
-                    lines[(node_key.value, "ros__parameters", key.value)] = value.start_mark.line + 1
+                    where = (node_key.value, "ros__parameters", key.value)
+                    lines[where] = value.start_mark.line + 1
     return lines
 
 

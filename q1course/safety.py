@@ -72,8 +72,8 @@ class SafetyLayer:
         The watchdog is holding the robot (no fresh command for more than ``timeout`` s).
     """
 
-    def __init__(self, max_linear=0.2, max_angular=1.0, max_linear_accel=0.5, max_angular_accel=10.0,
-                 timeout=0.5):
+    def __init__(self, max_linear=0.2, max_angular=1.0, max_linear_accel=0.5,
+                 max_angular_accel=10.0, timeout=0.5):
         self.max_linear = real_number("max_linear", max_linear, minimum=0, strict=True)
         self.max_angular = real_number("max_angular", max_angular, minimum=0, strict=True)
         self.max_linear_accel = real_number("max_linear_accel", max_linear_accel, minimum=0,

@@ -200,7 +200,7 @@ def frame_budget(episode):
 
 
 def doctor_checks():
-    """The shipped model's checks and the article's gain, as ``(name, ok, detail)`` for the doctor."""
+    """Shipped model and article's gain checks, ``(name, ok, detail)``, for the doctor."""
     from q1course.sim import World
 
     with World(seed=0, width=32, height=24) as world:

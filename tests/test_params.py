@@ -86,8 +86,8 @@ def _file(node, body):
     ("color_detector", "    kernel_size: 4\n", "color_detector.kernel_size", ["4", "odd"]),
 ])
 def test_a_bad_value_is_named_with_its_value_range_and_line(node, body, key, words):
-    text = _file(node, body).replace("v_slow: 0.05", "kernel_size: 5" if node == "color_detector"
-                                     else "timeout: 0.5" if node == "safety_layer" else "v_slow: 0.05")
+    first = {"color_detector": "kernel_size: 5", "safety_layer": "timeout: 0.5"}
+    text = _file(node, body).replace("v_slow: 0.05", first.get(node, "v_slow: 0.05"))
     with pytest.raises(params.ParameterError) as caught:
         params.loads(text, source="mine.yaml")
     message = str(caught.value)
@@ -108,7 +108,8 @@ def test_an_unknown_node_or_layout_is_named():
 
 def test_cross_checks_between_parameters():
     with pytest.raises(params.ParameterError, match=r"image_center_x = 400.0 .*image_width = 320"):
-        params.loads(_file("simple_controller", "    image_width: 320\n    image_center_x: 400.0\n"))
+        params.loads(_file("simple_controller",
+                           "    image_width: 320\n    image_center_x: 400.0\n"))
     with pytest.raises(params.ParameterError, match=r"search_rate = 0.8 .*max_angular = 0.5"):
         params.loads(_file("simple_controller", "    max_angular: 0.5\n    search_rate: 0.8\n"))
 

@@ -64,8 +64,8 @@ def test_random_command_streams_never_break_the_limits():
     rng = np.random.default_rng(8)
     for _ in range(30):
         limits = {"max_linear": rng.uniform(0.05, 0.5), "max_angular": rng.uniform(0.2, 3),
-                  "max_linear_accel": rng.uniform(0.1, 2), "max_angular_accel": rng.uniform(0.5, 20),
-                  "timeout": rng.uniform(0.05, 1)}
+                  "max_linear_accel": rng.uniform(0.1, 2),
+                  "max_angular_accel": rng.uniform(0.5, 20), "timeout": rng.uniform(0.05, 1)}
         layer = SafetyLayer(**limits)
         t, previous, stopped = 0.0, (0.0, 0.0), False
         last_fresh = None
@@ -85,7 +85,8 @@ def test_random_command_streams_never_break_the_limits():
             if command is not None:
                 last_fresh = t
             v, w = out.linear_x, out.angular_z
-            assert abs(v) <= limits["max_linear"] + 1e-12 and abs(w) <= limits["max_angular"] + 1e-12
+            assert abs(v) <= limits["max_linear"] + 1e-12
+            assert abs(w) <= limits["max_angular"] + 1e-12
             if stopped:
                 assert (v, w) == (0.0, 0.0)
             else:

@@ -69,7 +69,8 @@ def test_trace_command_names_the_first_broken_stage():
     silent = _episode(linear_x=np.zeros(30), wheel_left=np.zeros(30), wheel_right=np.zeros(30),
                       robot_x=np.zeros(30))
     assert "/cmd_vel" in troubleshoot.trace_command(silent, 0.033, 0.15)[1]
-    clipped = _episode(wheel_left=np.full(30, 0.1), wheel_right=np.full(30, 0.1), robot_x=np.zeros(30))
+    clipped = _episode(wheel_left=np.full(30, 0.1), wheel_right=np.full(30, 0.1),
+                       robot_x=np.zeros(30))
     assert "wheels" in troubleshoot.trace_command(clipped, 0.033, 0.15)[1]
     blind = _episode(target_x=np.full(30, np.nan))
     assert "detector" in troubleshoot.trace_command(blind, 0.033, 0.15)[1]

@@ -59,8 +59,8 @@ def _steps(times, commands):
 
 def _within(settings):
     def rule(outputs):
-        return all(abs(v) <= settings["max_linear"] + _EPS and abs(w) <= settings["max_angular"] + _EPS
-                   for _, v, w in outputs)
+        return all(abs(v) <= settings["max_linear"] + _EPS and
+                   abs(w) <= settings["max_angular"] + _EPS for _, v, w in outputs)
     return rule
 
 
@@ -107,7 +107,8 @@ def check_watchdog(drive):
 
     def ramps_to_rest(outputs):
         tail = [v for _, v, _ in outputs[12:]]
-        return tail[-1] == 0.0 and all(b <= a + _EPS for a, b in itertools.pairwise(tail)) and 0 < tail[3]
+        falling = all(b <= a + _EPS for a, b in itertools.pairwise(tail))
+        return tail[-1] == 0.0 and falling and 0 < tail[3]
 
     _report("SafetyLayer: watchdog", "timeout 0.3 s; (0.2, 0.5) for 0.6 s, a 0.2 s gap, 0.3 s "
             "more, then nothing", drive, _SETTINGS, events, [
