@@ -363,7 +363,7 @@ def _record_camera(image, target, size, t, twist):
 
 def follow(world, detector=vision.find_target, controller=None, duration=20.0, camera_hz=30.0,
            latency_frames=0, record=False, *, stop_when_reached=False, record_fps=15.0, record_width=320,
-           progress=False):
+           progress=False, on_frame=None):
     """Run the camera -> detector -> controller -> wheels loop on ``world`` and record it.
 
     The run starts from the world's current state (``sim.World(seed=...)`` places robot and ball;
@@ -400,6 +400,11 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
         need); the top view is as high as they are.
     progress : bool
         Show a tqdm progress bar on stderr (for the command line, not for notebooks).
+    on_frame : callable or None
+        ``on_frame(t, image, target, command)``, called once per camera frame after the command
+        is decided: ``t`` the world's time at capture (s), ``image`` the BGR frame (not a copy:
+        do not modify it), ``target`` the detection or ``None``, ``command`` the Twist being sent.
+        For writers that stream frames out (:mod:`q1course.rosbag`) instead of keeping them.
 
     Returns
     -------
@@ -413,6 +418,8 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
         controller = article_controller(world.intrinsics)
     if not callable(controller):
         raise TypeError(f"controller must be callable Target | None -> Twist, got {controller!r}")
+    if on_frame is not None and not callable(on_frame):
+        raise TypeError(f"on_frame must be None or callable (t, image, target, command), got {on_frame!r}")
     width = getattr(controller, "image_width", None)
     if width is not None and width != world.width:
         raise ValueError(f"controller.image_width is {width} px but the world's images are {world.width} px "
@@ -487,6 +494,8 @@ def follow(world, detector=vision.find_target, controller=None, duration=20.0, c
                 camera_frames.append(_record_camera(image, target, record_size, world.time - start, command))
                 top_frames.append(top.draw(world.render_top(top.size), pose, ball))
                 frame_times.append(world.time)
+            if on_frame is not None:
+                on_frame(world.time, image, target, command)
             t5 = clock()
             next_frame = max(done + 1, round((k + 1) * per_frame))
             while pending and pending[0][0] < next_frame:

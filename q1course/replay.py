@@ -9,6 +9,7 @@ Built on :mod:`q1course.loop`; the loop knows nothing of this module.
 """
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -149,6 +150,10 @@ def _parser():
                         help="what to do without a target (default search)")
     parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
     parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
+    parser.add_argument("--bag", default=None,
+                        help="also write the episode as a ROS 2 bag (MCAP) in this new folder")
+    parser.add_argument("--bag-jpeg", action="store_true",
+                        help="with --bag: camera images as CompressedImage (JPEG) instead of raw bgr8")
     return parser
 
 
@@ -171,14 +176,31 @@ def main(argv=None):
         parser.print_usage(sys.stderr)
         print(f"q1course follow: error: --out's folder {str(out.parent)!r} does not exist", file=sys.stderr)
         return 2
+    bag_path = None if args.bag is None else Path(args.bag)
+    if bag_path is not None and (bag_path.exists() or not bag_path.parent.is_dir()):
+        parser.print_usage(sys.stderr)
+        problem = "already exists" if bag_path.exists() else "has no parent folder"
+        print(f"q1course follow: error: --bag {args.bag!r} {problem} (it must be a new folder)",
+              file=sys.stderr)
+        return 2
     with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
         overrides = {} if args.kp is None else {"kp": args.kp}
         controller = article_controller(world.intrinsics, on_lost=args.on_lost, stop_area=args.stop_area,
                                         **overrides)
-        episode = follow(world, controller=controller, duration=args.duration, camera_hz=args.camera_hz,
-                         latency_frames=args.latency_frames, record=not args.no_video,
-                         record_fps=min(args.fps, args.camera_hz), progress=True)
+        bag = None
+        if bag_path is not None:
+            from q1course.rosbag import EpisodeBag
+
+            bag = EpisodeBag(bag_path, world, compressed=args.bag_jpeg)
+        with bag if bag is not None else contextlib.nullcontext():  # a failed run leaves no bag
+            episode = follow(world, controller=controller, duration=args.duration,
+                             camera_hz=args.camera_hz, latency_frames=args.latency_frames,
+                             record=not args.no_video, record_fps=min(args.fps, args.camera_hz),
+                             progress=True, on_frame=None if bag is None else bag.on_frame)
+            counts = bag.finish(episode) if bag is not None else {}
     print(episode.summary_text())
+    if bag is not None:
+        print(f"bag: {bag_path} ({sum(counts.values())} messages on {len(counts)} topics)")
     if not args.no_video:
         write_video(episode, out)
         print(f"video: {out}")
