@@ -68,7 +68,7 @@ CSV_COLUMNS = ("stamp_ns", "x", "y", "area", "linear_x", "angular_z")
 found), command (m/s, rad/s)."""
 
 _BAG_VERSION = 8  # rosbag2 metadata v8 keeps QoS as a YAML string, the form Humble reads
-_INFINITE_QOS_TIME = (0, 0)  # rmw's "default / unspecified" duration
+_DEFAULT_QOS_TIME = (0, 0)  # rmw's "unspecified": the middleware's default
 
 
 class BagError(ValueError):
@@ -176,13 +176,13 @@ def _qos(durability):
         QosTime,
     )
 
-    never = QosTime(*_INFINITE_QOS_TIME)
+    default = QosTime(*_DEFAULT_QOS_TIME)
     return Qos(history=QosHistory.KEEP_LAST, depth=1 if durability == "latched" else 10,
                reliability=QosReliability.RELIABLE,
                durability=(QosDurability.TRANSIENT_LOCAL if durability == "latched"
                            else QosDurability.VOLATILE),
-               deadline=never, lifespan=never, liveliness=QosLiveliness.AUTOMATIC,
-               liveliness_lease_duration=never, avoid_ros_namespace_conventions=False)
+               deadline=default, lifespan=default, liveliness=QosLiveliness.AUTOMATIC,
+               liveliness_lease_duration=default, avoid_ros_namespace_conventions=False)
 
 
 class _BagWriter:
