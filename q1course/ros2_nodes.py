@@ -22,8 +22,9 @@ What the article's nodes leave out and these do:
   an emergency stop;
 * logging at the right levels: every frame at DEBUG (a 30 Hz INFO log floods the console),
   changes (target found, back) at INFO, a target lost for longer than the timeout and a clock
-  that jumps back at WARN, the e-stop and failed conversions at ERROR. Each call returns its log lines as ``(level, text)``, level one of :data:`LEVELS`, and
-  the node passes them to its rclpy logger.
+  that jumps back at WARN, the e-stop and failed conversions at ERROR. Each call returns its
+  log lines as ``(level, text)``, level one of :data:`LEVELS`, and the node hands them to its
+  rclpy logger with :func:`log`.
 
 Parameters. Each node declares :func:`declared_parameters` (names and defaults from
 :data:`q1course.params.SPEC`, lesson 8's file); ``simple_controller`` declares the safety
@@ -43,6 +44,26 @@ LEVELS = ("debug", "info", "warn", "error")
 
 SAFETY_PREFIX = "safety_layer."
 """``simple_controller`` declares the safety layer's parameters under this prefix."""
+
+
+def log(logger, lines):
+    """Pass a core's ``(level, text)`` lines to an rclpy logger, one call site per level.
+
+    rclpy remembers the severity of every logging call site (file, line) and raises
+    ``ValueError: Logger severity cannot be changed between calls`` when one line logs at another
+    level, so ``getattr(logger, level)(text)`` would kill a node at its first change of level.
+    """
+    for level, text in lines:
+        if level == "debug":
+            logger.debug(text)
+        elif level == "info":
+            logger.info(text)
+        elif level == "warn":
+            logger.warn(text)
+        elif level == "error":
+            logger.error(text)
+        else:
+            raise ValueError(f"log level must be one of {', '.join(LEVELS)}, got {level!r}")
 
 
 def declared_parameters(node):

@@ -403,3 +403,34 @@ def test_every_log_line_has_a_level_the_nodes_can_call():
     lines += core.on_estop(True, 0.2)[1] + core.on_estop(False, 0.3)[1]
     lines += ros2_nodes.ColorDetectorCore().on_image(images.load("left"), 0)[1]
     assert lines and {level for level, _ in lines} <= set(ros2_nodes.LEVELS)
+
+
+class _CallSites:
+    """Records the (file, line) each logger method is called from: rclpy refuses a call site
+    that logs at two severities (ValueError 'Logger severity cannot be changed between calls')."""
+
+    def __init__(self):
+        self.sites, self.lines = {}, []
+
+    def __getattr__(self, method):
+        def record(text):
+            caller = sys._getframe(1)
+            self.sites.setdefault((caller.f_code.co_filename, caller.f_lineno), set()).add(method)
+            self.lines.append((method, text))
+        return record
+
+
+def test_log_lines_reach_the_logger_from_one_call_site_per_level(package):
+    lines = [(level, f"{level} {k}") for k in range(2) for level in ros2_nodes.LEVELS]
+    logger = _CallSites()
+    ros2_nodes.log(logger, lines)
+    assert logger.lines == lines  # each level to the rclpy method of that name, in order
+    assert all(len(methods) == 1 for methods in logger.sites.values())
+    assert len(logger.sites) == len(ros2_nodes.LEVELS)
+    with pytest.raises(ValueError, match="'fatal'"):
+        ros2_nodes.log(logger, [("fatal", "x")])
+    for node in ("color_detector", "simple_controller"):
+        tree = _tree(package / PACKAGE / f"{node}.py")
+        assert not _calls(tree, "getattr")  # no level chosen at run time at one call site
+        assert _calls(tree, "log") and all(
+            ast.unparse(c.args[0]) == "self.get_logger()" for c in _calls(tree, "log"))

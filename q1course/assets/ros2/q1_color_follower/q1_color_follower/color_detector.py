@@ -12,7 +12,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from q1course.params import ParameterError
-from q1course.ros2_nodes import ColorDetectorCore, declared_parameters
+from q1course.ros2_nodes import ColorDetectorCore, declared_parameters, log
 from q1course.vision import draw_target
 
 
@@ -33,19 +33,15 @@ class ColorDetector(Node):
         self.debug_publisher = self.create_publisher(Image, '/color_detector/debug_image', 10)
         self.get_logger().info('color_detector: /camera/image_raw -> /target_position')
 
-    def log(self, lines):
-        for level, text in lines:
-            getattr(self.get_logger(), level)(text)
-
     def image_callback(self, msg):
         try:
             bgr = self.bridge.imgmsg_to_cv2(msg, desired_encoding='bgr8')
         except CvBridgeError as error:
-            self.log(ColorDetectorCore.conversion_failed(error))
+            log(self.get_logger(), ColorDetectorCore.conversion_failed(error))
             return
         stamp_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         detection, lines = self.core.on_image(bgr, stamp_ns)
-        self.log(lines)
+        log(self.get_logger(), lines)
         if detection is not None:
             point = PointStamped()
             point.header.stamp = msg.header.stamp  # the image's time, not now()

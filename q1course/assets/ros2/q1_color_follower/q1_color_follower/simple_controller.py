@@ -13,7 +13,7 @@ from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from q1course.params import ParameterError
-from q1course.ros2_nodes import SimpleControllerCore, declared_parameters
+from q1course.ros2_nodes import SimpleControllerCore, declared_parameters, log
 
 
 class SimpleController(Node):
@@ -37,10 +37,6 @@ class SimpleController(Node):
         """The node's clock in seconds (simulation time with use_sim_time:=true)."""
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def log(self, lines):
-        for level, text in lines:
-            getattr(self.get_logger(), level)(text)
-
     def publish(self, command):
         twist = Twist()
         twist.linear.x = float(command.linear_x)
@@ -49,18 +45,18 @@ class SimpleController(Node):
 
     def target_callback(self, msg):
         command, lines = self.core.on_target(msg.point.x, msg.point.y, self.now())
-        self.log(lines)
+        log(self.get_logger(), lines)
         self.publish(command)
 
     def timer_callback(self):
         command, lines = self.core.on_timer(self.now())
-        self.log(lines)
+        log(self.get_logger(), lines)
         if command is not None:
             self.publish(command)
 
     def estop_callback(self, msg):
         command, lines = self.core.on_estop(bool(msg.data), self.now())
-        self.log(lines)
+        log(self.get_logger(), lines)
         self.publish(command)
 
 
@@ -77,7 +73,11 @@ def main(args=None):
     except KeyboardInterrupt:
         pass
     finally:
-        if rclpy.ok():  # leave the robot still: the last word on /cmd_vel is zero
+        # After an error in a callback the context is still up: leave the robot still, the last
+        # word on /cmd_vel a zero. After Ctrl-C, Humble's rclpy has already shut the context down
+        # (its signal handler), so nothing can be sent: the base driver's own command timeout
+        # must stop the robot (see the README's safety notes).
+        if rclpy.ok():
             node.publish(node.core.on_estop(True, node.now())[0])
         node.destroy_node()
         rclpy.try_shutdown()
