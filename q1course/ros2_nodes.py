@@ -59,7 +59,7 @@ def log(logger, lines):
         elif level == "info":
             logger.info(text)
         elif level == "warn":
-            logger.warn(text)
+            logger.warn(text)  # noqa: G010 - rclpy's RcutilsLogger.warn, in every ROS 2 release
         elif level == "error":
             logger.error(text)
         else:
