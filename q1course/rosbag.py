@@ -115,6 +115,13 @@ def _yaw_quaternion(yaw):
     return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
+# (w, x, y, z) turns between camera frames: MuJoCo's camera (x right, y up, looking along -z) ->
+# camera_link, REP 103's body axes for the camera (x forward, y left, z up); camera_link -> the
+# optical frame (x right, y down, z forward), the fixed turn ROS camera drivers publish.
+_MUJOCO_CAMERA_TO_LINK = (0.5, -0.5, 0.5, 0.5)
+_LINK_TO_OPTICAL = (0.5, -0.5, 0.5, -0.5)
+
+
 def _quat_multiply(a, b):
     aw, ax, ay, az = a
     bw, bx, by, bz = b
@@ -267,9 +274,10 @@ class EpisodeBag:
         self.intrinsics = world.intrinsics
         camera = world.model.camera("q1_camera")
         self._camera_xyz = tuple(float(v) for v in camera.pos)
-        # MuJoCo's camera frame is x right, y up, looking along -z; the optical frame is x right,
-        # y down, z forward: the same axes turned half a turn about x.
-        self._camera_quat = tuple(float(v) for v in camera.quat)
+        # camera_link carries the mounting (a tilted camera tilts camera_link), so that
+        # camera_link -> optical frame is the fixed turn a real camera driver publishes.
+        self._camera_quat = _quat_multiply(tuple(float(v) for v in camera.quat),
+                                           _MUJOCO_CAMERA_TO_LINK)
         self._wheel_radius = float(world.wheel_radius)
         self._track_width = float(world.track_width)
         self.compressed = bool(compressed)
@@ -312,9 +320,9 @@ class EpisodeBag:
         delay = episode.latency_frames / episode.camera_hz
         start = _ns(episode.time[0]) if episode.frames else 0
         mount = _transform(start, "base_link", "camera_link", self._camera_xyz,
-                           (1.0, 0.0, 0.0, 0.0))
+                           self._camera_quat)
         optical = _transform(start, "camera_link", CAMERA_FRAME, (0.0, 0.0, 0.0),
-                             _quat_multiply(self._camera_quat, (0.0, 1.0, 0.0, 0.0)))
+                             _LINK_TO_OPTICAL)
         bag.write("/tf_static", start, _msg("tf2_msgs/msg/TFMessage", transforms=[mount, optical]))
 
         previous = (0.0, 0.0)  # wheels at rest before the first frame

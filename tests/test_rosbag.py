@@ -39,6 +39,8 @@ def written(tmp_path_factory):
     calls = []
     with World(seed=SEED, width=320, height=240) as world:
         ball_z = float(world.data.xpos[world.model.body("ball").id][2])
+        # The camera's viewing direction on the robot (MuJoCo cameras look along their -z).
+        view = -world.model.cam_mat0[world.model.camera("q1_camera").id].reshape(3, 3)[:, 2]
         with rosbag.EpisodeBag(folder / "raw", world) as raw, \
                 rosbag.EpisodeBag(folder / "jpeg", world, compressed=True) as jpeg:
             def both(t, image, target, command):
@@ -50,7 +52,7 @@ def written(tmp_path_factory):
             counts = raw.finish(episode)
             jpeg.finish(episode)
     return {"folder": folder, "episode": episode, "counts": counts, "calls": calls,
-            "ball_z": ball_z, "intrinsics": world.intrinsics}
+            "ball_z": ball_z, "view": view, "intrinsics": world.intrinsics}
 
 
 def _independent(bag_folder):
@@ -230,6 +232,17 @@ def test_tf_tree_and_camera_info_project_the_true_ball_onto_the_detected_pixel(w
         assert abs(u - point.x) < 3 and abs(v - point.y) < 3
         checked += 1
     assert checked > 20
+
+
+def test_camera_link_is_the_camera_body_and_the_optical_turn_is_rep_103s(written, raw):
+    (_, static), = raw[1]["/tf_static"]
+    chain = {(t.header.frame_id, t.child_frame_id): t.transform for t in static.transforms}
+    optical = chain[("camera_link", "camera_frame")].rotation
+    # The fixed turn body axes -> optical axes every ROS camera driver publishes (xyzw).
+    assert np.allclose([optical.x, optical.y, optical.z, optical.w], [-0.5, 0.5, -0.5, 0.5])
+    # camera_link's x axis (forward, REP 103) is where the camera looks on the robot.
+    mount = _rotation(chain[("base_link", "camera_link")].rotation)
+    assert np.allclose(mount[:, 0], written["view"])
 
 
 def test_a_failed_episode_leaves_no_half_written_bag(tmp_path):
