@@ -234,6 +234,20 @@ def test_tf_tree_and_camera_info_project_the_true_ball_onto_the_detected_pixel(w
     assert checked > 20
 
 
+def test_camera_info_is_an_undistorted_pinhole_with_the_worlds_intrinsics(written, raw):
+    _, messages = raw
+    i = written["intrinsics"]
+    for _, info in messages["/camera/camera_info"][:3]:
+        assert (info.width, info.height) == (320, 240)
+        assert info.header.frame_id == "camera_frame"
+        # sensor_msgs/CameraInfo: plumb_bob with five zeros is a lens without distortion; R is
+        # the identity for a monocular camera, and P = [K | 0].
+        assert info.distortion_model == "plumb_bob" and list(info.d) == [0.0] * 5
+        assert np.array_equal(np.reshape(info.r, (3, 3)), np.eye(3))
+        assert np.allclose(np.reshape(info.p, (3, 4)),
+                           [[i.fx, 0, i.cx, 0], [0, i.fy, i.cy, 0], [0, 0, 1, 0]])
+
+
 def test_camera_link_is_the_camera_body_and_the_optical_turn_is_rep_103s(written, raw):
     (_, static), = raw[1]["/tf_static"]
     chain = {(t.header.frame_id, t.child_frame_id): t.transform for t in static.transforms}
