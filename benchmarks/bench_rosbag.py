@@ -20,7 +20,7 @@ from pathlib import Path
 
 import article
 
-from q1course import loop, rosbag, sim
+from q1course import bag_detections, loop, rosbag, sim
 
 
 def _size_mb(folder):
@@ -65,7 +65,7 @@ def main(argv=None):
         alone = frames / (time.perf_counter() - start)
         print(f"article's detector alone: {alone:.0f} images/s")
         for name, (path, _) in bags.items():
-            result = rosbag.detect_bag(path)
+            result = bag_detections.detect_bag(path)
             size = _size_mb(path)
             print(f"{name:12s} bag {size:7.1f} MB ({1000 * size / frames:6.1f} kB/frame, "
                   f"{size / seconds:5.1f} MB per simulated s); detect-bag "

@@ -24,7 +24,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as McapRos2Writer
 
-from q1course import images, rosbag, vision
+from q1course import bag_detections, images, rosbag, vision
 from q1course.controller import PController
 from q1course.loop import follow
 from q1course.sim import World
@@ -412,12 +412,12 @@ def _check_rows(rows, stamps, exact=True):
 
 def test_detect_bag_on_a_humble_sqlite3_bag_with_rgb8_images(tmp_path):
     bag = _humble_sqlite_bag(tmp_path / "recorded")
-    result = rosbag.detect_bag(bag)
+    result = bag_detections.detect_bag(bag)
     assert (result.csv, result.bag) == (tmp_path / "recorded_detections.csv",
                                         tmp_path / "recorded_detections")
     assert (result.frames, result.found) == (4, 3)
     rows = _rows(result.csv)
-    assert list(rows[0]) == list(rosbag.CSV_COLUMNS)
+    assert list(rows[0]) == list(bag_detections.CSV_COLUMNS)
     _check_rows(rows, [(200 + k) * 10**9 for k in range(4)])
     types, messages = _independent(result.bag)
     assert types == {"/target_position": "geometry_msgs/msg/PointStamped",
@@ -432,14 +432,14 @@ def test_detect_bag_on_a_humble_sqlite3_bag_with_rgb8_images(tmp_path):
 @pytest.mark.parametrize("fmt", ["png", "jpeg"])
 def test_detect_bag_on_a_bare_mcap_of_compressed_images(tmp_path, fmt):
     bag = _mcap_bag(tmp_path / "phone.mcap", fmt, topic="/q1/camera/compressed")
-    result = rosbag.detect_bag(bag, topic="/q1/camera/compressed", out=tmp_path / "d.csv")
+    result = bag_detections.detect_bag(bag, topic="/q1/camera/compressed", out=tmp_path / "d.csv")
     assert (result.csv, result.bag, result.frames) == (tmp_path / "d.csv", tmp_path / "d", 4)
     _check_rows(_rows(result.csv), [(100 + k) * 10**9 + 5 for k in range(4)],
                 exact=fmt == "png")
 
 
 def test_detect_bag_uses_the_bags_camera_info_for_the_gain(written, tmp_path):
-    result = rosbag.detect_bag(written["folder"] / "raw", out=tmp_path / "sim.csv")
+    result = bag_detections.detect_bag(written["folder"] / "raw", out=tmp_path / "sim.csv")
     assert result.intrinsics == written["intrinsics"]  # 320x240: kp = 0.02 rad/s per pixel
     rows = _rows(result.csv)
     episode = written["episode"]
@@ -450,17 +450,17 @@ def test_detect_bag_uses_the_bags_camera_info_for_the_gain(written, tmp_path):
 def test_detect_bag_accepts_any_detector(tmp_path):
     bag = _humble_sqlite_bag(tmp_path / "recorded", encoding="bgr8")
     centre = vision.Target(x=100.0, y=50.0, area=7.0)
-    result = rosbag.detect_bag(bag, detector=lambda bgr: centre, out=tmp_path / "c.csv")
+    result = bag_detections.detect_bag(bag, detector=lambda bgr: centre, out=tmp_path / "c.csv")
     assert {(r["x"], r["area"]) for r in _rows(result.csv)} == {("100.0", "7.0")}
     with pytest.raises(TypeError, match="detector must return a Target"):
-        rosbag.detect_bag(bag, detector=lambda bgr: (1, 2), out=tmp_path / "e.csv")
+        bag_detections.detect_bag(bag, detector=lambda bgr: (1, 2), out=tmp_path / "e.csv")
     assert not (tmp_path / "e.csv").exists() and not (tmp_path / "e").exists()
 
 
 def test_mono8_is_refused_clearly(tmp_path):
     bag = _humble_sqlite_bag(tmp_path / "grey", encoding="mono8")
     with pytest.raises(rosbag.BagError, match="'mono8' is single-channel.*bgr8 or rgb8"):
-        rosbag.detect_bag(bag)
+        bag_detections.detect_bag(bag)
     assert not (tmp_path / "grey_detections.csv").exists()
 
 
@@ -468,29 +468,29 @@ def test_bad_bags_get_clear_errors(tmp_path, written):
     bag = _humble_sqlite_bag(tmp_path / "recorded")
     with pytest.raises(rosbag.BagError, match="no topic '/camera/color'.*/camera/image_raw "
                                               r"\(sensor_msgs/msg/Image\)"):
-        rosbag.detect_bag(bag, topic="/camera/color")
+        bag_detections.detect_bag(bag, topic="/camera/color")
     with pytest.raises(rosbag.BagError, match="has type geometry_msgs/msg/Twist, expected"):
-        rosbag.detect_bag(written["folder"] / "raw", topic="/cmd_vel", out=tmp_path / "t.csv")
+        bag_detections.detect_bag(written["folder"] / "raw", topic="/cmd_vel", out=tmp_path / "t.csv")
     with pytest.raises(rosbag.BagError, match="does not exist"):
-        rosbag.detect_bag(tmp_path / "nowhere")
+        bag_detections.detect_bag(tmp_path / "nowhere")
     (tmp_path / "empty").mkdir()
     with pytest.raises(rosbag.BagError, match="no metadata.yaml"):
-        rosbag.detect_bag(tmp_path / "empty")
+        bag_detections.detect_bag(tmp_path / "empty")
     # Truncated files: half an MCAP, half a sqlite3 database.
     (mcap_file,) = glob.glob(str(written["folder"] / "jpeg" / "*.mcap"))
     with open(mcap_file, "rb") as handle:
         data = handle.read()
     (tmp_path / "cut.mcap").write_bytes(data[:len(data) // 2])
     with pytest.raises(rosbag.BagError, match="truncated"):
-        rosbag.detect_bag(tmp_path / "cut.mcap")
+        bag_detections.detect_bag(tmp_path / "cut.mcap")
     cut = tmp_path / "cut_db"
     shutil.copytree(bag, cut)
     db = cut / "recorded_0.db3"
     db.write_bytes(db.read_bytes()[:4096])
     with pytest.raises(rosbag.BagError, match="truncated|damaged"):
-        rosbag.detect_bag(cut)
+        bag_detections.detect_bag(cut)
     with pytest.raises(ValueError, match=r"\.csv"):
-        rosbag.detect_bag(bag, out=tmp_path / "x.txt")
+        bag_detections.detect_bag(bag, out=tmp_path / "x.txt")
 
 
 def test_detect_bag_command_line(tmp_path, capsys):
