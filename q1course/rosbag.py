@@ -263,8 +263,9 @@ class EpisodeBag:
         self._camera_xyz = tuple(float(v) for v in camera.pos)
         # camera_link carries the mounting (a tilted camera tilts camera_link), so that
         # camera_link -> optical frame is the fixed turn a real camera driver publishes.
-        self._camera_quat = _quat_multiply(tuple(float(v) for v in camera.quat),
-                                           _MUJOCO_CAMERA_TO_LINK)
+        mount = _quat_multiply(tuple(float(v) for v in camera.quat), _MUJOCO_CAMERA_TO_LINK)
+        sign = 1.0 if mount[0] >= 0 else -1.0  # the same turn with w >= 0, and no -0.0
+        self._camera_quat = tuple(sign * v + 0.0 for v in mount)
         self._wheel_radius = float(world.wheel_radius)
         self._track_width = float(world.track_width)
         self.compressed = bool(compressed)
