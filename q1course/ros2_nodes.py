@@ -33,6 +33,7 @@ validation (:mod:`q1course.params`), so a bad value stops the node with the same
 in the course.
 """
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -64,6 +65,36 @@ def log(logger, lines):
             logger.error(text)
         else:
             raise ValueError(f"log level must be one of {', '.join(LEVELS)}, got {level!r}")
+
+
+class _RclpyHandler(logging.Handler):
+    """Python logging records -> an rclpy logger, through :func:`log`."""
+
+    def __init__(self, logger):
+        super().__init__()
+        self._logger = logger
+
+    def emit(self, record):
+        levels = ((logging.ERROR, "error"), (logging.WARNING, "warn"), (logging.INFO, "info"))
+        level = next((name for number, name in levels if record.levelno >= number), "debug")
+        log(self._logger, [(level, f"{record.name}: {record.getMessage()}")])
+
+
+def forward_logging(logger, name="q1course.safety"):
+    """Send the Python logger ``name``'s records (default the safety layer's events) to rclpy's
+    ``logger``, and no longer to Python's own handlers.
+
+    Without it a node's safety events (watchdog, rejected commands) would reach the console
+    through Python's last-resort handler, unformatted and outside ROS's log. rclpy's level for
+    ``logger`` decides what is shown. Returns the handler (``logging.getLogger(name)
+    .removeHandler`` undoes it).
+    """
+    handler = _RclpyHandler(logger)
+    python_logger = logging.getLogger(name)
+    python_logger.addHandler(handler)
+    python_logger.setLevel(logging.DEBUG)
+    python_logger.propagate = False
+    return handler
 
 
 def declared_parameters(node):

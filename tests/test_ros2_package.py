@@ -434,3 +434,27 @@ def test_log_lines_reach_the_logger_from_one_call_site_per_level(package):
         assert not _calls(tree, "getattr")  # no level chosen at run time at one call site
         assert _calls(tree, "log") and all(
             ast.unparse(c.args[0]) == "self.get_logger()" for c in _calls(tree, "log"))
+
+
+def test_the_safety_layers_events_reach_the_nodes_logger(package):
+    import logging
+
+    python_logger = logging.getLogger("q1course.safety")
+    saved = python_logger.level, python_logger.propagate
+    logger = _CallSites()
+    handler = ros2_nodes.forward_logging(logger)
+    try:
+        core = ros2_nodes.SimpleControllerCore()
+        core.on_target(300.0, 240.0, 0.0)
+        core.safety.step(None, 1.0)  # no command for 1 s: the watchdog's WARNING
+        core.on_estop(True, 1.1)  # the e-stop's ERROR
+    finally:
+        python_logger.removeHandler(handler)
+        python_logger.setLevel(saved[0])
+        python_logger.propagate = saved[1]
+    methods = {method for method, text in logger.lines if text.startswith("q1course.safety: ")}
+    assert {"warn", "error"} <= methods
+    assert all(len(m) == 1 for m in logger.sites.values())
+    tree = _tree(package / PACKAGE / "simple_controller.py")
+    assert [ast.unparse(c.args[0]) for c in _calls(tree, "forward_logging")] == [
+        "self.get_logger()"]

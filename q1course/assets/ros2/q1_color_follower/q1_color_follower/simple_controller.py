@@ -13,13 +13,14 @@ from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from q1course.params import ParameterError
-from q1course.ros2_nodes import SimpleControllerCore, declared_parameters, log
+from q1course.ros2_nodes import SimpleControllerCore, declared_parameters, forward_logging, log
 
 
 class SimpleController(Node):
 
     def __init__(self):
         super().__init__('simple_controller')
+        forward_logging(self.get_logger())  # the safety layer's events, in this node's log
         declared = declared_parameters('simple_controller')
         for name, default in declared.items():
             self.declare_parameter(name, default)
