@@ -24,7 +24,8 @@ What the article's nodes leave out and these do:
   changes (target found, back) at INFO, a target lost for longer than the timeout and a clock
   that jumps back at WARN, the e-stop and failed conversions at ERROR. Each call returns its
   log lines as ``(level, text)``, level one of :data:`LEVELS`, and the node hands them to its
-  rclpy logger with :func:`log`.
+  rclpy logger with :func:`log`; :func:`forward_logging` sends the safety layer's own events
+  (Python logging) there too.
 
 Parameters. Each node declares :func:`declared_parameters` (names and defaults from
 :data:`q1course.params.SPEC`, lesson 8's file); ``simple_controller`` declares the safety
