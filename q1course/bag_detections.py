@@ -1,9 +1,9 @@
 """The course's detector over any ROS 2 bag: ``q1course detect-bag BAG``.
 
 :func:`detect_bag` reads the images of a ROS 2 bag — one a student records on a real Q1 with
-``ros2 bag record /camera/image_raw`` (sqlite3, Humble's default storage, or MCAP; ``Image`` in
-bgr8 / rgb8 or ``CompressedImage`` in jpeg / png) — through :mod:`q1course.rosbag`, runs a detector
-and controller on each (default the article's), and writes the results as a CSV
+``ros2 bag record /camera/image_raw`` (sqlite3, Humble's default storage, or MCAP; ``Image``
+in bgr8 / rgb8 or ``CompressedImage`` in jpeg / png) — through :mod:`q1course.rosbag`, runs a
+detector and controller on each (default the article's), and writes the results as a CSV
 (:data:`CSV_COLUMNS`) and as a new MCAP bag with ``/target_position`` and ``/cmd_vel``.
 """
 

@@ -92,7 +92,8 @@ def main(argv=None):
                     "nodes, launch file, parameters) into DIR/src/, ready for colcon build.")
     parser.add_argument("workspace", metavar="DIR", help="colcon workspace, e.g. ~/q1_ws")
     parser.add_argument("--params", default=None,
-                        help="ROS 2 parameters file to install (default lesson 8's q1_follower.yaml)")
+                        help="ROS 2 parameters file to install "
+                             "(default lesson 8's q1_follower.yaml)")
     parser.add_argument("--force", action="store_true", help="replace an existing package folder")
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))

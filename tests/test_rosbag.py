@@ -470,7 +470,8 @@ def test_bad_bags_get_clear_errors(tmp_path, written):
                                               r"\(sensor_msgs/msg/Image\)"):
         bag_detections.detect_bag(bag, topic="/camera/color")
     with pytest.raises(rosbag.BagError, match="has type geometry_msgs/msg/Twist, expected"):
-        bag_detections.detect_bag(written["folder"] / "raw", topic="/cmd_vel", out=tmp_path / "t.csv")
+        bag_detections.detect_bag(written["folder"] / "raw", topic="/cmd_vel",
+                                  out=tmp_path / "t.csv")
     with pytest.raises(rosbag.BagError, match="does not exist"):
         bag_detections.detect_bag(tmp_path / "nowhere")
     (tmp_path / "empty").mkdir()
