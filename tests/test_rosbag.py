@@ -106,7 +106,9 @@ def test_metadata_is_rosbag2_mcap_with_a_latched_tf_static(written):
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     assert topics["/camera/image_raw"]["message_count"] == written["episode"].frames
     qos = yaml.safe_load(topics["/tf_static"]["topic_metadata"]["offered_qos_profiles"])
-    assert qos[0]["durability"] == 1  # RMW_QOS_POLICY_DURABILITY_TRANSIENT_LOCAL
+    # What tf2's static broadcaster offers: reliable (1), transient local (1), keep last (1), 1.
+    assert (qos[0]["reliability"], qos[0]["durability"], qos[0]["history"], qos[0]["depth"]) == (
+        1, 1, 1, 1)
     assert yaml.safe_load(topics["/tf"]["topic_metadata"]["offered_qos_profiles"])[0][
         "durability"] == 2  # volatile
 
