@@ -145,5 +145,5 @@ def test_in_the_loop_a_silent_controller_stops_the_robot():
 
 def test_follow_refuses_a_safety_without_step():
     with sim.World(seed=3, width=32, height=24) as world, pytest.raises(
-            TypeError, match=r"safety must have step\(command, t\)"):
+            TypeError, match=r"safety must have a step\(command, t\)"):
         loop.follow(world, duration=0.1, safety=lambda command, t: command)  # no .step
