@@ -126,3 +126,158 @@ def pixel_of_bearing(angle, intrinsics=Q1_CAMERA):
         raise ValueError(f"angle must lie within +-pi/2 rad (in front of the camera), got {angle!r}")
     result = intrinsics.cx - intrinsics.fx * np.tan(values)
     return float(result) if result.ndim == 0 else result
+
+
+# --- depth: pixels to points, and the camera's place on the robot ----------------------------
+# Frames follow ROS (REP 103 / 105): the camera's *optical* frame has x right, y down, z forward
+# (what a pinhole's pixel geometry gives); camera_link and base_link have x forward, y left, z up.
+
+def _check_depth(depth, intrinsics):
+    if not isinstance(depth, np.ndarray) or depth.dtype.kind != "f":
+        raise TypeError(f"depth must be a float numpy array (H, W) of metres, got "
+                        f"{type(depth).__name__} {getattr(depth, 'dtype', '')}")
+    expected = (intrinsics.height, intrinsics.width)
+    if depth.shape != expected:
+        raise ValueError(f"depth must have the intrinsics' shape (height, width) = {expected}, "
+                         f"got {depth.shape}")
+
+
+def _check_pixel_mask(mask, shape):
+    if not isinstance(mask, np.ndarray) or mask.dtype.kind not in "bui":
+        raise TypeError(f"mask must be a bool or uint8 numpy array (H, W) (non-zero: keep), "
+                        f"got {type(mask).__name__}")
+    if mask.shape != shape:
+        raise ValueError(f"mask must have the depth image's shape {shape}, got {mask.shape}")
+    return mask.astype(bool, copy=False)
+
+
+def backproject(depth, intrinsics, mask=None):
+    """The 3-D points a depth image sees, in the camera's optical frame.
+
+    Pixel ``(u, v)`` (column, row) with depth ``z`` is the point
+    ``x = (u - cx) z / fx``, ``y = (v - cy) z / fy``, ``z`` — the pinhole model run backwards.
+
+    Parameters
+    ----------
+    depth : ndarray, (H, W) float
+        Depth along the optical axis in metres, as :meth:`q1course.sim.World.render_depth` gives
+        it; pixels that are not finite and positive (NaN, +-inf, 0) have no point.
+    intrinsics : Intrinsics
+        The camera that took it (``(H, W)`` must be its ``(height, width)``).
+    mask : ndarray, (H, W) bool or uint8, optional
+        Only pixels where it is non-zero (e.g. a colour mask).
+
+    Returns
+    -------
+    ndarray, (N, 3) float64
+        Points in metres in the optical frame (x right, y down, z forward — ROS's convention for
+        a camera's ``*_optical_frame``), one per valid pixel in row-major order (the order of
+        ``np.nonzero``).
+    """
+    _check_intrinsics(intrinsics)
+    _check_depth(depth, intrinsics)
+    with np.errstate(invalid="ignore"):
+        keep = np.isfinite(depth) & (depth > 0)
+    if mask is not None:
+        keep &= _check_pixel_mask(mask, depth.shape)
+    rows, cols = np.nonzero(keep)
+    z = depth[rows, cols].astype(np.float64)
+    return np.column_stack(((cols - intrinsics.cx) * z / intrinsics.fx,
+                            (rows - intrinsics.cy) * z / intrinsics.fy, z))
+
+
+def _as_points(points, name="points"):
+    array = _as_floats(points, name, "metres")
+    if array.ndim not in (1, 2) or array.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (3,) or (N, 3) in metres, got {array.shape}")
+    return array
+
+
+def project(points, intrinsics):
+    """Pixel ``(u, v)`` (column, row) where each optical-frame point appears: backproject's inverse.
+
+    Parameters
+    ----------
+    points : array_like, (N, 3) or (3,)
+        Points in metres in the optical frame, in front of the camera (``z > 0``).
+    intrinsics : Intrinsics
+
+    Returns
+    -------
+    ndarray, (N, 2) or (2,) float
+        Pixel coordinates; outside the image when the point is outside the view.
+    """
+    _check_intrinsics(intrinsics)
+    p = _as_points(points)
+    if np.any(p[..., 2] <= 0):
+        raise ValueError("points must lie in front of the camera (z > 0 in the optical frame)")
+    return np.stack((intrinsics.cx + intrinsics.fx * p[..., 0] / p[..., 2],
+                     intrinsics.cy + intrinsics.fy * p[..., 1] / p[..., 2]), axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class Transform:
+    """A rigid transform ``parent <- child``: ``p_parent = rotation @ p_child + translation``.
+
+    ROS's TF names it the same way: ``base_link <- camera_link`` takes points seen in
+    ``camera_link`` into ``base_link``. ``a @ b`` chains them (``a`` after ``b``).
+
+    Attributes
+    ----------
+    rotation : ndarray, (3, 3)
+        Orthonormal, determinant +1: the child's axes in the parent's coordinates (columns).
+    translation : ndarray, (3,)
+        The child's origin in the parent, metres.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def __post_init__(self):
+        rotation = _as_floats(self.rotation, "rotation", "a 3x3 matrix")
+        translation = _as_floats(self.translation, "translation", "metres")
+        if (rotation.shape != (3, 3) or np.linalg.det(rotation) < 0
+                or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9)):
+            raise ValueError(f"rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
+        if translation.shape != (3,):
+            raise ValueError(f"translation must have shape (3,) in metres, got {translation.shape}")
+        object.__setattr__(self, "rotation", rotation)
+        object.__setattr__(self, "translation", translation)
+
+    @classmethod
+    def planar(cls, x, y, yaw, z=0.0):
+        """``world <- base``: a robot at ``(x, y)`` m facing ``yaw`` rad, its origin ``z`` m up."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return cls(rotation, np.array([x, y, z], float))
+
+    def apply(self, points):
+        """``points`` ((N, 3) or (3,), metres, child frame) in the parent frame."""
+        return _as_points(points) @ self.rotation.T + self.translation
+
+    def inverse(self):
+        """``child <- parent``."""
+        return Transform(self.rotation.T, -self.rotation.T @ self.translation)
+
+    def __matmul__(self, other):
+        if not isinstance(other, Transform):
+            return NotImplemented
+        return Transform(self.rotation @ other.rotation,
+                         self.rotation @ other.translation + self.translation)
+
+    def __repr__(self):
+        return (f"Transform(rotation={np.round(self.rotation, 6).tolist()}, "
+                f"translation={np.round(self.translation, 6).tolist()})")
+
+
+LINK_FROM_OPTICAL = Transform(np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]),
+                              np.zeros(3))
+"""``camera_link <- optical frame``: optical z (forward) is link x, optical x (right) is -y."""
+
+Q1_BASE_FROM_LINK = Transform(np.eye(3), np.array([0.085, 0.0, 0.035]))
+"""The article's TF ``base_link <- camera_link`` on the Q1: the lens 8.5 cm ahead of the axle and
+3.5 cm above it, looking straight ahead. ``base_link`` is the robot's body frame: between the wheel
+axles at axle height (3.3 cm above the floor), x forward, y left, z up."""
+
+Q1_BASE_FROM_CAMERA = Q1_BASE_FROM_LINK @ LINK_FROM_OPTICAL
+"""``base_link <- camera optical frame``: takes :func:`backproject`'s points onto the robot."""

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from q1course import ASSETS, _gl
+from q1course._checks import real_number
 from q1course.camera import Intrinsics
 
 _gl.choose_backend()
@@ -330,6 +331,59 @@ class World:
         renderer = self._renderer(int(size), int(size))
         renderer.update_scene(self.data, camera=_TOP_CAMERA)
         return cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR)
+
+    def render_depth(self, noise=0.0, dropout=0.0, seed=None, min_range=0.05, max_range=4.0):
+        """The robot camera's depth image, ``(height, width)`` float32 in metres.
+
+        The same camera and pixels as :meth:`render`: pixel ``(row, col)`` of both sees the same
+        point. A pixel's value is its depth along the optical axis (the point's ``z`` in the
+        camera's optical frame, not its distance along the ray): MuJoCo's depth rendering is
+        already that. Readings follow ROS's REP 117/118 like a real depth sensor's driver: ``-inf``
+        nearer than ``min_range``, ``+inf`` beyond ``max_range`` (the sky, far walls), ``NaN``
+        where the sensor gave no reading (``dropout``).
+
+        Parameters
+        ----------
+        noise : float
+            Standard deviation of Gaussian depth noise in metres at 1 m, >= 0; it grows with the
+            square of the depth, as a stereo or structured-light camera's does (0.01: 1 cm at 1 m,
+            4 cm at 2 m). Default 0: exact depth.
+        dropout : float
+            Share of pixels without a reading (NaN), in [0, 1). Default 0.
+        seed : int or None
+            Seeds noise and dropout; ``None`` seeds them from the world's seed and simulated time,
+            so frames differ from each other but a rerun repeats them.
+        min_range, max_range : float
+            Range of the sensor in metres, 0 <= min_range < max_range.
+        """
+        noise = real_number("noise", noise, minimum=0)
+        dropout = real_number("dropout", dropout, minimum=0)
+        if dropout >= 1:
+            raise ValueError(f"dropout must be a share of pixels in [0, 1), got {dropout!r}")
+        min_range = real_number("min_range", min_range, minimum=0)
+        max_range = real_number("max_range", max_range, minimum=min_range, strict=True,
+                                allow_inf=True)
+        if seed is None:
+            seed = (self.seed, round(self.data.time / self.timestep))
+        elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise TypeError(f"seed must be an int or None, got {seed!r}")
+        renderer = self._renderer(self.height, self.width)
+        renderer.enable_depth_rendering()
+        try:
+            renderer.update_scene(self.data, camera=self._camera_id)
+            depth = renderer.render().astype(np.float32)
+        finally:
+            renderer.disable_depth_rendering()
+        if noise > 0 or dropout > 0:
+            rng = np.random.default_rng(seed)
+            if noise > 0:
+                depth += (noise * depth**2 * rng.standard_normal(depth.shape)).astype(np.float32)
+            if dropout > 0:
+                depth[rng.random(depth.shape) < dropout] = np.nan
+        with np.errstate(invalid="ignore"):  # NaN compares False: dropped pixels stay NaN
+            depth[depth < min_range] = -np.inf
+            depth[depth > max_range] = np.inf
+        return depth
 
     # --- lifetime ----------------------------------------------------------------------------
     def close(self):
