@@ -190,3 +190,52 @@ def article_controller(intrinsics, **overrides):
     arguments = {"kp": 0.01 * scale, "image_width": intrinsics.width, "center_tolerance": 30 / scale}
     arguments.update(overrides)
     return PController(**arguments)
+
+
+class StopAtDistance:
+    """The article's steering that stops ``stop_distance`` metres from the ball, measured in 3-D.
+
+    Lesson 4's ``PController(stop_area=...)`` guesses the distance from the blob's area; a depth
+    camera measures it. This wraps a steering controller and sets ``linear_x = 0`` while the
+    target's ``distance`` (metres, robot centre to ball centre, e.g. from
+    :func:`q1course.points.find_ball_3d`) is at most ``stop_distance``; steering goes on, so the
+    robot keeps facing the ball, and it drives again when the ball moves away.
+
+    Parameters
+    ----------
+    steering : PController
+        The steering (and its lost-target behaviour); default the article's at 640 px.
+    stop_distance : float
+        Metres, > 0 (e.g. 0.25).
+    """
+
+    def __init__(self, steering=None, stop_distance=0.25):
+        self.steering = PController() if steering is None else steering
+        if not callable(self.steering):
+            raise TypeError(f"steering must be a controller (Target | None -> Twist), "
+                            f"got {steering!r}")
+        self.stop_distance = real_number("stop_distance", stop_distance, minimum=0, strict=True)
+
+    @property
+    def image_width(self):
+        """The steering's image width in pixels (the loop checks it against the camera's)."""
+        return getattr(self.steering, "image_width", None)
+
+    def reset(self):
+        """Reset the steering's memory (last error, last side seen)."""
+        if hasattr(self.steering, "reset"):
+            self.steering.reset()
+
+    def __call__(self, target):
+        """The command for one 3-D detection (anything with ``.x`` pixels and ``.distance`` m)."""
+        command = self.steering(target)
+        if target is None:
+            return command
+        try:
+            distance = float(target.distance)
+        except (AttributeError, TypeError, ValueError):
+            raise TypeError(f"target must have a distance in metres (a 3-D target), "
+                            f"got {target!r}") from None
+        if distance <= self.stop_distance:
+            return Twist(0.0, command.angular_z)
+        return command

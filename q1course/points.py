@@ -14,10 +14,15 @@ results repeat exactly.
 """
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
+
+# Imported in Jupyter, Open3D prints a banner and starts its web viewer (output that breaks
+# strict nbval, and a viewer the course does not use) unless this is set first.
+os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
+import open3d as o3d  # noqa: E402
 
 from q1course import camera, vision
 from q1course._checks import real_number

@@ -178,3 +178,41 @@ def test_bad_input_gets_a_clear_error(world):
         points.find_ball_3d(world.render(), np.zeros((10, 10)), world.intrinsics)
     with pytest.raises(TypeError, match="base_from_camera"):
         points.remove_floor(np.zeros((5, 3)), base_from_camera=np.eye(4))
+
+
+def test_stop_at_distance_keeps_steering():
+    from q1course.controller import PController, StopAtDistance
+    from q1course.depth_loop import Target3D
+    from q1course.vision import Target
+
+    stop = StopAtDistance(PController(), 0.25)
+    near = stop(Target3D(x=300.0, y=240.0, area=1.0, distance=0.24, base_xyz=(0.24, 0.0, 0.0)))
+    far = stop(Target3D(x=300.0, y=240.0, area=1.0, distance=0.6, base_xyz=(0.6, 0.0, 0.0)))
+    assert near.linear_x == 0 and near.angular_z == pytest.approx(0.2)
+    assert far.linear_x == 0.2 and far.angular_z == pytest.approx(0.2)
+    assert stop(None).linear_x == 0 and stop.image_width == 640
+    with pytest.raises(TypeError, match="distance"):
+        stop(Target(x=300.0, y=240.0, area=1.0))  # a 2-D target has no distance
+    with pytest.raises(ValueError, match="stop_distance"):
+        StopAtDistance(stop_distance=0)
+
+
+def test_depth_detector_and_the_loop_stop_at_a_measured_distance():
+    from q1course import depth_loop, loop
+    from q1course.controller import StopAtDistance, article_controller
+
+    with sim.World(seed=3, width=320, height=240) as w:
+        detector = depth_loop.DepthDetector(w)
+        target = detector(w.render())
+        assert target.distance == pytest.approx(w.ball_distance(), abs=0.01)
+        u, v = camera.project(_camera_truth(w), w.intrinsics)
+        assert abs(target.x - u) < 1 and abs(target.y - v) < 1
+        controller = StopAtDistance(article_controller(w.intrinsics), 0.25)
+        episode = loop.follow(w, detector=detector, controller=controller, duration=10.0,
+                              camera_hz=15.0)
+    assert not episode.reached and abs(episode.distance[-1] - 0.25) < 0.03
+    assert episode.linear_x[-1] == 0
+    # Lesson 4's area rule: pi (fx R / d)^2 with d from the lens, 8.5 cm ahead of the centre.
+    fx = w.intrinsics.fx
+    assert depth_loop.blob_stop_area(w.intrinsics, 0.25) == pytest.approx(
+        math.pi * (fx * 0.04 / 0.165) ** 2)
