@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from q1course import camera, loop, points, sim
+from q1course import camera, loop, points, sim, vision
 from q1course._checks import real_number
 from q1course.controller import StopAtDistance, article_controller
 
@@ -72,7 +72,7 @@ class DepthDetector:
         if ball is None:
             return None
         u, v = camera.project(ball.camera_xyz, lens)
-        red = points.vision.clean_mask(points.vision.hsv_mask(bgr))
+        red = vision.clean_mask(vision.hsv_mask(bgr))
         return Target3D(x=float(u), y=float(v), area=float(np.count_nonzero(red)),
                         distance=ball.distance, base_xyz=tuple(float(c) for c in ball.base_xyz))
 

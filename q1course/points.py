@@ -93,11 +93,6 @@ class Ball3D:
         """Horizontal distance in metres from the robot's centre (base_link origin) to the ball."""
         return math.hypot(self.base_xyz[0], self.base_xyz[1])
 
-    @property
-    def bearing(self):
-        """Horizontal angle of the ball from the robot's heading, radians (positive left)."""
-        return math.atan2(self.base_xyz[1], self.base_xyz[0])
-
 
 def _check_points(points, name="points"):
     if not isinstance(points, np.ndarray) or points.dtype.kind not in "fiu":
@@ -122,7 +117,7 @@ def point_cloud(points):
     return cloud
 
 
-def downsample(points, voxel=0.01, red=None):
+def downsample(points, voxel=0.02, red=None):
     """One point per occupied cube of side ``voxel`` metres: the mean of the points inside.
 
     Open3D's ``voxel_down_sample``. It evens out the density (near surfaces have many more pixels
