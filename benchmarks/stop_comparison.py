@@ -1,7 +1,7 @@
 """Lesson 7's stored table: stopping 0.25 m from the ball by blob area (lesson 4) or by 3-D position.
 
 Runs :func:`q1course.depth_loop.compare_stops` over seeded starts of the static, moving and
-distractor scenarios (exact depth, then depth noise of 1 cm at 1 m, then the static starts in dim
+distractor scenarios (exact depth, then depth noise of 1 cm at 1 m, then the static starts in dimmer
 light) and writes the rows to ``notebooks/data/07_stop_comparison.json``, which the lesson loads
 (the 3-D loop costs ~25 ms a frame here: 35 episodes take several minutes, too long for a lesson).
 
@@ -20,7 +20,7 @@ SETTINGS = {"seeds": list(range(5)), "stop_distance": 0.25, "width": 320, "heigh
 RUNS = [
     {"scenarios": ["static", "moving", "distractor"], "noise": 0.0, "lighting": 1.0},
     {"scenarios": ["static", "moving", "distractor"], "noise": 0.01, "lighting": 1.0},
-    {"scenarios": ["static"], "noise": 0.0, "lighting": 0.5},
+    {"scenarios": ["static"], "noise": 0.0, "lighting": 0.8},
 ]
 
 
