@@ -3,7 +3,7 @@
 Runs :func:`q1course.depth_loop.compare_stops` over seeded starts of the static, moving and
 distractor scenarios (exact depth, then depth noise of 1 cm at 1 m, then the static starts in dimmer
 light) and writes the rows to ``notebooks/data/07_stop_comparison.json``, which the lesson loads
-(the 3-D loop costs ~25 ms a frame here: 35 episodes take several minutes, too long for a lesson).
+(a 3-D frame costs 20-30 ms here: 35 episodes of 15 s take several minutes, too long for a lesson).
 
     .venv/bin/python benchmarks/stop_comparison.py          # regenerate the lesson's data
 """

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from q1course import camera, sim
+from q1course import camera, sim, vision
 from q1course.camera import Intrinsics, Transform
 
 
@@ -70,6 +70,8 @@ def test_ball_pixels_lie_on_the_ball(world):
     mask = world.ball_mask()
     points = camera.backproject(world.render_depth(), world.intrinsics, mask)
     assert len(points) == np.count_nonzero(mask) > 100
+    red = vision.hsv_mask(world.render()) > 0  # the colour image's red pixels: all on the ball
+    assert red.sum() > 0.5 * np.count_nonzero(mask) and not np.any(red & (mask == 0))
     radii = np.linalg.norm(_world_from_optical(world).apply(points) - world.ball_position(), axis=1)
     # MuJoCo draws the sphere as facets, just inside the true surface.
     assert np.abs(radii - sim.BALL_RADIUS).max() < 1.5e-3
