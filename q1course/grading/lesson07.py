@@ -122,7 +122,7 @@ TASKS = (
     Task("07.backproject", "backproject", 3, _backproject_cases, _check_backproject,
          forbidden=("q1course.camera.backproject", "q1course.points.segment",
                     "q1course.points.find_ball_3d",
-                    "open3d.geometry.PointCloud.create_from_depth_image")),
+                    "open3d.geometry.PointCloud")),  # its create_from_depth_image does it
     Task("07.pick_ball_cluster", "pick_ball_cluster", 2, _pick_cases, _check_pick,
          forbidden=("q1course.points.pick_ball_cluster", "q1course.points.find_ball_3d")),
     Task("07.ball_position", "ball_position", 3, _position_cases, _check_position,
