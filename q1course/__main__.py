@@ -10,6 +10,7 @@ COMMANDS = {
     "doctor": ("q1course.doctor", "check that this machine can run the course"),
     "follow": ("q1course.replay", "run one closed-loop episode, write its video and plot"),
     "exercises": ("q1course.exercises", "generate exercises/ from solutions/ (or --check they are fresh)"),
+    "data": ("q1course.data", "render a labelled data set (COCO) or rebuild the learned detector"),
     "grade": ("q1course.grading", "grade a folder of student submissions into a gradebook"),
 }
 

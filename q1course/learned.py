@@ -1,0 +1,388 @@
+"""A learned ball detector: per-pixel colour features -> a small neural network, run with ONNX.
+
+The article's detector asks one question of each pixel: is its hue, saturation and value inside a
+hand-tuned box? This one asks a classifier trained on labelled synthetic frames
+(:mod:`q1course.data`), and gives it what a box cannot use: the pixel's colour relative to the
+whole image's (so a warm or dim light shifts both), in several colour spaces, and next to its
+neighbourhood's. The classifier (scikit-learn's ``MLPClassifier``) is exported to ONNX with
+skl2onnx and run with onnxruntime, the inference runtime the article names; the model file ships
+in ``q1course/assets/learned/`` and ``q1course data train`` rebuilds it from its seed.
+
+:func:`load_detector` gives a detector with the article's contract: ``find_target(bgr) -> Target
+| None`` (also its ``__call__``, so ``loop.follow(world, detector=...)`` takes it) and
+``mask(bgr)``. :func:`evaluate` scores any such detector on labelled frames.
+"""
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from q1course import ASSETS, vision
+
+MODEL_PATH = ASSETS / "learned" / "ball_mlp.onnx"
+"""The shipped model (built by ``q1course data train`` with :data:`TRAINING`)."""
+
+TRAINING = {"n": 300, "seed": 0, "hidden": (20,), "samples_per_frame": 500, "max_iter": 40}
+"""How the shipped model was built: frames rendered, seed, layer sizes, pixels per frame, epochs."""
+
+WORK_WIDTH = 240
+"""Frames are classified at this width (height in proportion): 7x fewer pixels than 640x480."""
+
+FEATURES = ("b", "g", "r", "b_rel", "g_rel", "r_rel", "b_str", "g_str", "r_str",
+            "chroma_g", "chroma_r", "hue_cos", "hue_sin", "sat", "val", "red_minus_local")
+"""The per-pixel features, in the order :func:`features` returns them."""
+
+_MIN_AREA = 30.0  # blob area in pixels at 640x480 below which nothing is reported (scaled by size)
+_THRESHOLD = 0.5  # ball probability at which a pixel counts as ball
+
+
+def _work_size(shape):
+    h, w = shape[:2]
+    if w <= WORK_WIDTH:
+        return w, h
+    return WORK_WIDTH, max(1, round(h * WORK_WIDTH / w))
+
+
+def features(bgr):
+    """Per-pixel features of a frame at the working resolution.
+
+    Parameters
+    ----------
+    bgr : ndarray, (H, W, 3) uint8
+        Camera image in BGR order.
+
+    Returns
+    -------
+    ndarray, (h * w, len(FEATURES)) float32
+        One row per pixel of the frame resized to :data:`WORK_WIDTH` (row-major).
+    """
+    bgr = vision._check_bgr(bgr)
+    size = _work_size(bgr.shape)
+    small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA) if size != bgr.shape[1::-1] else bgr
+    img = small.astype(np.float32) * np.float32(1 / 255)
+    # Relative to the whole image: a coloured or dim light scales every pixel's channels alike, so
+    # dividing by the image's mean colour (grey world) undoes most of it. Stretching each channel
+    # between its dark and bright ends (of a thumbnail, cheap) undoes haze's added grey.
+    thumb = cv2.resize(img, (32, 24), interpolation=cv2.INTER_AREA).reshape(-1, 3)
+    low, high = thumb.min(axis=0), thumb.max(axis=0)
+    rel = img * (1 / 3 / (thumb.mean(axis=0) + 1e-3))
+    stretched = (img - low) * (1 / (high - low + 1e-3))
+    chroma = img[:, :, 1:] / (img.sum(axis=2, keepdims=True) + 1e-3)  # brightness removed
+    hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV_FULL)  # 8-bit: hue 0..255 for the full circle
+    hue = hsv[:, :, 0].astype(np.float32) * np.float32(2 * np.pi / 256)
+    sat = hsv[:, :, 1].astype(np.float32) * np.float32(1 / 255)
+    # Local contrast: how much redder a pixel is than its 9x9 neighbourhood.
+    red_excess = rel[:, :, 2] - 0.5 * (rel[:, :, 0] + rel[:, :, 1])
+    columns = (img, rel, stretched, chroma[:, :, :1], chroma[:, :, 1:],
+               (np.cos(hue) * sat)[:, :, None], (np.sin(hue) * sat)[:, :, None], sat[:, :, None],
+               img.max(axis=2, keepdims=True), (red_excess - cv2.blur(red_excess, (9, 9)))[:, :, None])
+    return np.concatenate(columns, axis=2).reshape(-1, len(FEATURES))
+
+
+def _session(model_bytes, threads=1):
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    # A fixed thread count: the same speed in every run, and the other core left to rendering.
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3  # errors only: nothing on stderr in notebooks
+    return ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+
+
+class LearnedDetector:
+    """The learned detector: ONNX per-pixel classifier, then the article's clean-up and centroid.
+
+    Parameters
+    ----------
+    model : bytes or path
+        The ONNX model (bytes, or a file path).
+    threads : int
+        onnxruntime's intra-op threads (1 keeps the other core free; 2 is faster alone).
+    """
+
+    def __init__(self, model=MODEL_PATH, threads=1):
+        if isinstance(model, (str, Path)):
+            path = Path(model)
+            if not path.exists():
+                raise FileNotFoundError(f"model: no ONNX file at {path}; build it with "
+                                        "'python -m q1course data train'")
+            model = path.read_bytes()
+        if not isinstance(model, bytes):
+            raise TypeError(f"model must be ONNX bytes or a file path, got {type(model).__name__}")
+        self.model_bytes = model
+        self._session = _session(model, threads)
+        self._input = self._session.get_inputs()[0].name
+        outputs = [o.name for o in self._session.get_outputs()]
+        self._output = "probabilities" if "probabilities" in outputs else outputs[-1]
+
+    def probability(self, bgr):
+        """Ball probability per pixel at the working resolution, ``(h, w)`` float32 0..1."""
+        bgr = vision._check_bgr(bgr)
+        w, h = _work_size(bgr.shape)
+        (prob,) = self._session.run([self._output], {self._input: features(bgr)})
+        return prob[:, 1].reshape(h, w)
+
+    def _small_mask(self, bgr):
+        small = (self.probability(bgr) > _THRESHOLD).astype(np.uint8) * 255
+        return vision.clean_mask(small, 3)
+
+    def mask(self, bgr):
+        """Ball pixels, ``(H, W)`` uint8 of 0/255 at the frame's own size."""
+        small = self._small_mask(bgr)
+        if small.shape != bgr.shape[:2]:
+            return cv2.resize(small, bgr.shape[1::-1], interpolation=cv2.INTER_NEAREST)
+        return small
+
+    def find_target(self, bgr):
+        """The ball's centroid and area like :func:`q1course.vision.find_target`, or ``None``."""
+        small = self._small_mask(bgr)
+        scale = bgr.shape[1] / small.shape[1]
+        min_area = _MIN_AREA * bgr.shape[0] * bgr.shape[1] / (640 * 480) / scale**2
+        contour, area = vision._largest_blob(small, min_area)
+        if contour is None:
+            return None
+        center = vision.centroid(contour)
+        if center is None:
+            return None
+        # Pixel centres: x_small + 0.5 spans scale pixels of the full frame.
+        return vision.Target(x=float((center[0] + 0.5) * scale - 0.5),
+                             y=float((center[1] + 0.5) * scale - 0.5), area=float(area * scale**2))
+
+    __call__ = find_target
+
+
+class ArticleDetector:
+    """The article's detector (:func:`q1course.vision.find_target`) with a ``mask`` method."""
+
+    def mask(self, bgr):
+        """The article's cleaned HSV mask, ``(H, W)`` uint8 of 0/255."""
+        return vision.clean_mask(vision.hsv_mask(bgr))
+
+    def find_target(self, bgr):
+        """:func:`q1course.vision.find_target` with the article's settings."""
+        return vision.find_target(bgr)
+
+    __call__ = find_target
+
+
+def load_detector(path=MODEL_PATH, threads=1):
+    """The shipped learned detector (or the ONNX model at ``path``); see :class:`LearnedDetector`."""
+    return LearnedDetector(path, threads)
+
+
+# --- training -----------------------------------------------------------------------------------
+def training_pixels(frames, samples_per_frame=TRAINING["samples_per_frame"], seed=0):
+    """Features and labels of pixels sampled from labelled frames, balanced for learning.
+
+    Per frame: up to a third of ``samples_per_frame`` from the ball, a third from look-alike
+    props, the rest from everywhere else, half of those (if there are) from pixels the article's
+    HSV box wrongly calls red.
+
+    Returns
+    -------
+    X : ndarray, (N, len(FEATURES)) float32
+    y : ndarray, (N,) int64, 1 for ball
+    """
+    rng = np.random.default_rng([seed, 11])
+    xs, ys = [], []
+    for frame in frames:
+        feats = features(frame.bgr)
+        size = _work_size(frame.bgr.shape)
+        ball = cv2.resize(frame.ball, size, interpolation=cv2.INTER_AREA).reshape(-1)
+        props = np.zeros(size[::-1], np.uint8)
+        for mask in frame.distractors.values():
+            props |= cv2.resize(mask, size, interpolation=cv2.INTER_AREA)
+        props = props.reshape(-1)
+        is_ball, is_prop = ball >= 128, (props > 0) & (ball == 0)
+        rest = (ball == 0) & ~is_prop
+        picks = []
+        for where, count in ((is_ball, samples_per_frame // 3), (is_prop, samples_per_frame // 3)):
+            idx = np.flatnonzero(where)
+            if idx.size:
+                picks.append(rng.choice(idx, size=min(count, idx.size), replace=False))
+        # The article's false positives are the hard negatives: half the rest come from them.
+        article = cv2.resize(vision.hsv_mask(frame.bgr), size, interpolation=cv2.INTER_NEAREST)
+        hard = rest & (article.reshape(-1) > 0)
+        count = samples_per_frame - sum(p.size for p in picks)
+        for where, k in ((hard, count // 2), (rest, count - min(count // 2, hard.sum()))):
+            idx = np.flatnonzero(where)
+            if idx.size:
+                picks.append(rng.choice(idx, size=min(k, idx.size), replace=False))
+        pick = np.concatenate(picks)
+        xs.append(feats[pick])
+        ys.append(is_ball[pick].astype(np.int64))
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def train(frames, seed=0, hidden=TRAINING["hidden"], samples_per_frame=TRAINING["samples_per_frame"],
+          max_iter=TRAINING["max_iter"]):
+    """Train the per-pixel classifier on labelled frames and export it to ONNX.
+
+    Parameters
+    ----------
+    frames : iterable of data.Frame
+        Labelled frames (their ``ball`` and ``distractors`` masks are the labels).
+    seed : int
+        Seeds the pixel sampling and the network's initial weights: same frames and seed, same
+        model.
+    hidden : tuple of int
+        Hidden layer sizes of the MLP.
+    samples_per_frame : int
+        Pixels sampled per frame.
+    max_iter : int
+        Training epochs (Adam).
+
+    Returns
+    -------
+    bytes
+        The ONNX model (load it with :class:`LearnedDetector`).
+    """
+    from skl2onnx import to_onnx
+
+    X, y = training_pixels(frames, samples_per_frame, seed)
+    model = _fit(X, y, seed, hidden, max_iter)
+    clf = model[-1]
+    onx = to_onnx(model, X[:1], options={id(clf): {"zipmap": False}}, target_opset=17)
+    return onx.SerializeToString()
+
+
+def _fit(X, y, seed, hidden, max_iter):
+    """The scikit-learn pipeline (standardise, then MLP) fitted to pixel features ``X``, labels ``y``."""
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.neural_network import MLPClassifier
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    if y.min() == y.max():
+        raise ValueError("frames must contain both ball and non-ball pixels to train on")
+    clf = MLPClassifier(hidden_layer_sizes=tuple(hidden), max_iter=max_iter, random_state=seed,
+                        early_stopping=False, alpha=1e-4, batch_size=512)
+    model = make_pipeline(StandardScaler(), clf)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # a fixed epoch budget, on purpose
+        model.fit(X, y)
+    return model
+
+
+def build(data=None, n=None, seed=0, out=None, progress=False):
+    """Rebuild the learned model: render (or read) the training frames, train, write the ONNX file.
+
+    Parameters
+    ----------
+    data : path or None
+        A data set folder from :func:`q1course.data.generate` (its train split is used), or
+        ``None`` to render ``n`` frames with ``seed``.
+    n : int or None
+        Frames to render; default :data:`TRAINING`'s.
+    seed : int
+    out : path or None
+        Where to write; default :data:`MODEL_PATH`.
+    progress : bool
+        A tqdm bar over the frames on stderr.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    from q1course import data as dataset
+
+    if data is not None:
+        frames = dataset.load(data, "train")
+    else:
+        frames = dataset.frames(TRAINING["n"] if n is None else n, seed, splits="train")
+    if progress:
+        from tqdm import tqdm
+        frames = tqdm(frames, unit="frame", file=sys.stderr, desc="frames")
+    start = time.perf_counter()
+    model = train(list(frames), seed=seed)
+    out = MODEL_PATH if out is None else Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(model)
+    if progress:
+        print(f"trained in {time.perf_counter() - start:.1f} s, {len(model) / 1e3:.0f} kB",
+              file=sys.stderr)
+    return out
+
+
+# --- evaluation ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Evaluation:
+    """How a detector did on labelled frames.
+
+    Attributes
+    ----------
+    n_visible, n_empty : int
+        Frames with the ball visible (at least ``min_visible`` pixels) and with no ball pixel.
+    hit_rate : float
+        Fraction of visible-ball frames where the target was within ``tolerance`` px of the truth.
+    false_alarm_rate : float
+        Fraction of ball-free frames where a target was reported.
+    precision, recall : float
+        Per frame: hits / reports, hits / visible-ball frames.
+    iou : float
+        Mean intersection over union of mask and truth over visible-ball frames.
+    median_error : float
+        Median centroid error (px) over visible-ball frames where a target was reported.
+    """
+
+    n_visible: int
+    n_empty: int
+    hit_rate: float
+    false_alarm_rate: float
+    precision: float
+    recall: float
+    iou: float
+    median_error: float
+
+
+def iou(mask, truth):
+    """Intersection over union of two binary masks (any non-zero is set); 1.0 if both are empty."""
+    a, b = vision._check_mask(mask, "mask") > 0, vision._check_mask(truth, "truth") > 0
+    if a.shape != b.shape:
+        raise ValueError(f"mask and truth must have the same shape, got {a.shape} and {b.shape}")
+    union = np.count_nonzero(a | b)
+    return 1.0 if union == 0 else np.count_nonzero(a & b) / union
+
+
+def evaluate(detector, frames, tolerance=8.0, min_visible=20):
+    """Score ``detector`` (with ``mask`` and ``find_target``) on labelled frames.
+
+    A frame with the ball visible (``min_visible`` pixels or more) is a hit when the reported
+    centroid lies within ``tolerance`` pixels of the ball's true (visible) centroid; a frame with no
+    ball pixel at all is a false alarm when anything is reported. Frames with a sliver of ball
+    (1..min_visible-1 px) count for neither.
+    """
+    hits = reports = visible = empty = alarms = 0
+    ious, errors = [], []
+    for frame in frames:
+        target = detector.find_target(frame.bgr)
+        area, truth = frame.ball_area, frame.ball_centroid
+        if area == 0:
+            empty += 1
+            alarms += target is not None
+            reports += target is not None
+        elif area >= min_visible:
+            visible += 1
+            reports += target is not None
+            ious.append(iou(detector.mask(frame.bgr), frame.ball))
+            if target is not None:
+                error = float(np.hypot(target.x - truth[0], target.y - truth[1]))
+                errors.append(error)
+                hits += error <= tolerance
+    return Evaluation(
+        n_visible=visible, n_empty=empty,
+        hit_rate=hits / visible if visible else float("nan"),
+        false_alarm_rate=alarms / empty if empty else float("nan"),
+        precision=hits / reports if reports else float("nan"),
+        recall=hits / visible if visible else float("nan"),
+        iou=float(np.mean(ious)) if ious else float("nan"),
+        median_error=float(np.median(errors)) if errors else float("nan"),
+    )

@@ -1,0 +1,143 @@
+"""The learned detector: reproducible training, ONNX = scikit-learn, the article's contract, scores."""
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+from skl2onnx import to_onnx
+
+from q1course import data, learned, loop, randomize, sim, vision
+from q1course.randomize import Conditions
+
+
+@pytest.fixture(scope="module")
+def small_frames():
+    return list(data.frames(6, seed=2, width=160, height=120, splits="train"))
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return learned.load_detector()
+
+
+def _scene(**conditions):
+    """A 640x480 frame of given conditions and its ground-truth ball mask."""
+    with sim.World(seed=5) as world:
+        c = randomize.apply(world, Conditions(**conditions))
+        return data.Frame(c.camera(world.render()), world.ball_mask(), {}, c, "test", 0)
+
+
+def test_training_is_reproducible_for_a_seed(small_frames):
+    kwargs = {"hidden": (6,), "samples_per_frame": 200, "max_iter": 5}
+    a = learned.train(small_frames, seed=1, **kwargs)
+    assert a == learned.train(small_frames, seed=1, **kwargs)
+    assert a != learned.train(small_frames, seed=2, **kwargs)
+
+
+def test_onnx_model_computes_what_scikit_learn_does(small_frames):
+    X, y = learned.training_pixels(small_frames, 200, seed=0)
+    model = learned._fit(X, y, seed=0, hidden=(6,), max_iter=5)
+    onx = to_onnx(model, X[:1], options={id(model[-1]): {"zipmap": False}}, target_opset=17)
+    session = ort.InferenceSession(onx.SerializeToString(), providers=["CPUExecutionProvider"])
+    _, prob = session.run(None, {session.get_inputs()[0].name: X})
+    assert np.allclose(prob, model.predict_proba(X), atol=1e-4)
+
+
+def test_features_have_one_row_per_working_pixel():
+    f = learned.features(np.zeros((480, 640, 3), np.uint8))
+    assert f.shape == (240 * 180, len(learned.FEATURES)) and f.dtype == np.float32
+    assert learned.features(np.zeros((60, 80, 3), np.uint8)).shape == (80 * 60, len(learned.FEATURES))
+
+
+def test_shipped_model_is_small_and_loads(detector):
+    assert 0 < learned.MODEL_PATH.stat().st_size < 3_000_000
+    bgr = _scene().bgr
+    mask = detector.mask(bgr)
+    assert mask.shape == bgr.shape[:2] and mask.dtype == np.uint8
+    assert set(np.unique(mask)) <= {0, 255}
+
+
+def test_agrees_with_the_article_in_the_articles_light(detector):
+    frame = _scene(ball_distance=1.2)
+    ours, article = detector.find_target(frame.bgr), vision.find_target(frame.bgr)
+    assert isinstance(ours, vision.Target)
+    truth = frame.ball_centroid
+    for found in (ours, article):  # both within 3 px of the segmentation's centroid
+        assert np.hypot(found.x - truth[0], found.y - truth[1]) < 3
+    assert learned.iou(detector.mask(frame.bgr), frame.ball) > 0.7
+
+
+@pytest.mark.parametrize("conditions", [
+    {"colour_temperature": 2200, "intensity": 0.3},  # dim tungsten
+    {"light": "back_light"},
+    {"haze": 0.45, "exposure": 1.8},
+])
+def test_finds_the_ball_where_the_article_fails(detector, conditions):
+    frame = _scene(ball_distance=1.0, **conditions)
+    truth = frame.ball_centroid
+    ours = detector.find_target(frame.bgr)
+    assert ours is not None and np.hypot(ours.x - truth[0], ours.y - truth[1]) <= 8
+    article = vision.find_target(frame.bgr)
+    assert article is None or np.hypot(article.x - truth[0], article.y - truth[1]) > 8 \
+        or learned.iou(learned.ArticleDetector().mask(frame.bgr), frame.ball) < 0.5
+
+
+def test_reports_nothing_without_a_ball(detector):
+    frame = _scene(ball_present=False, colour_temperature=3000)
+    assert frame.ball_area == 0 and detector.find_target(frame.bgr) is None
+
+
+def test_runs_the_closed_loop(detector):
+    with sim.World(seed=1, width=320, height=240) as world:
+        start = world.ball_distance()
+        episode = loop.follow(world, detector=detector, duration=3.0)
+        assert world.ball_distance() < start - 0.1
+    assert episode is not None
+
+
+def test_iou_matches_a_closed_form():
+    a = np.zeros((10, 10), np.uint8)
+    b = np.zeros((10, 10), np.uint8)
+    a[0:4, 0:4], b[2:6, 2:6] = 255, 255  # 16 + 16 px overlapping in 4
+    assert learned.iou(a, b) == pytest.approx(4 / 28)
+    assert learned.iou(a, a) == 1.0 and learned.iou(a * 0, b * 0) == 1.0
+    with pytest.raises(ValueError, match="same shape"):
+        learned.iou(a, np.zeros((5, 5), np.uint8))
+
+
+class _Oracle:
+    """Reports the true centroid and mask: a perfect detector."""
+
+    def __init__(self, frames):
+        self._by_id = {id(f.bgr): f for f in frames}
+
+    def mask(self, bgr):
+        return self._by_id[id(bgr)].ball
+
+    def find_target(self, bgr):
+        f = self._by_id[id(bgr)]
+        c = f.ball_centroid
+        return None if c is None else vision.Target(c[0], c[1], f.ball_area)
+
+
+def test_evaluate_scores_a_perfect_and_a_blind_detector(small_frames):
+    perfect = learned.evaluate(_Oracle(small_frames), small_frames, min_visible=1)
+    assert perfect.hit_rate == 1 and perfect.iou == 1 and perfect.median_error == 0
+    assert perfect.n_visible + perfect.n_empty == len(small_frames)
+
+    class Blind:
+        def mask(self, bgr):
+            return np.zeros(bgr.shape[:2], np.uint8)
+
+        def find_target(self, bgr):
+            return None
+
+    blind = learned.evaluate(Blind(), small_frames, min_visible=1)
+    assert blind.recall == 0 and blind.iou == 0
+    assert blind.n_empty == 0 or blind.false_alarm_rate == 0
+
+
+def test_bad_inputs_get_clear_errors(tmp_path, detector):
+    with pytest.raises(FileNotFoundError, match="data train"):
+        learned.load_detector(tmp_path / "none.onnx")
+    with pytest.raises(ValueError, match="grayscale"):
+        detector.find_target(np.zeros((48, 64), np.uint8))
