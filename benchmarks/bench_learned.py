@@ -40,8 +40,12 @@ def main(argv=None):
     frames = list(data.frames(8, seed=7, splits="test"))
     one, two = learned.load_detector(threads=1), learned.load_detector(threads=2)
     rows = []
-    names = [("article find_target", vision.find_target), ("learned find_target, 1 thread", one),
-             ("learned find_target, 2 threads", two), ("learned features only", learned.features)]
+    names = [
+        ("article find_target", vision.find_target),
+        ("learned find_target, 1 thread", one),
+        ("learned find_target, 2 threads", two),
+        ("learned features only", learned.features),
+    ]
     for _, fn in names:  # warm-up
         fn(frames[0].bgr)
     results = {name: ([], []) for name, _ in names}
@@ -68,13 +72,17 @@ def main(argv=None):
             learned.WORK_WIDTH = width
             wall, cpu = _time(one.probability, frames, max(1, repeats // 2))
             pixels = width * width * 3 // 4
-            print(f"  width {width:3d} ({pixels:6d} px): wall {wall:7.2f} ms  CPU {cpu:7.2f} ms  "
-                  f"= {1e6 * cpu / 1e3 / pixels:5.2f} us CPU per pixel")
+            print(
+                f"  width {width:3d} ({pixels:6d} px): wall {wall:7.2f} ms  CPU {cpu:7.2f} ms  "
+                f"= {1e6 * cpu / 1e3 / pixels:5.2f} us CPU per pixel"
+            )
     finally:
         learned.WORK_WIDTH = saved
-    print("  A 256^3 lookup table (16.8 MB of uint8) would replace the network for a classifier "
-          "of colour alone;\n  this one also sees the image's mean colour and each pixel's "
-          "neighbourhood, which a table cannot.")
+    print(
+        "  A 256^3 lookup table (16.8 MB of uint8) would replace the network for a classifier "
+        "of colour alone;\n  this one also sees the image's mean colour and each pixel's "
+        "neighbourhood, which a table cannot."
+    )
 
 
 if __name__ == "__main__":

@@ -26,8 +26,10 @@ import numpy as np
 
 from q1course import randomize
 
-CATEGORIES = ({"id": 1, "name": "ball", "supercategory": "target"},
-              {"id": 2, "name": "distractor", "supercategory": "look-alike"})
+CATEGORIES = (
+    {"id": 1, "name": "ball", "supercategory": "target"},
+    {"id": 2, "name": "distractor", "supercategory": "look-alike"},
+)
 """COCO categories: the red ball and the look-alike props."""
 
 SPLITS = {"train": 0.7, "val": 0.15, "test": 0.15}
@@ -80,8 +82,11 @@ def _splits(n, seed):
     train_end = round(SPLITS["train"] * n)
     val_end = train_end + round(SPLITS["val"] * n)
     names = np.empty(n, object)
-    names[order[:train_end]], names[order[train_end:val_end]], names[order[val_end:]] = \
-        "train", "val", "test"
+    names[order[:train_end]], names[order[train_end:val_end]], names[order[val_end:]] = (
+        "train",
+        "val",
+        "test",
+    )
     return names
 
 
@@ -119,8 +124,9 @@ class _Labeller:
         self._renderer.close()
 
 
-def frames(n, seed=0, factors=randomize.FACTORS, width=640, height=480, absent_fraction=0.2,
-           splits=None):
+def frames(
+    n, seed=0, factors=randomize.FACTORS, width=640, height=480, absent_fraction=0.2, splits=None
+):
     """Render ``n`` randomised, labelled frames (a generator of :class:`Frame`).
 
     Parameters
@@ -156,8 +162,9 @@ def frames(n, seed=0, factors=randomize.FACTORS, width=640, height=480, absent_f
                 rng = np.random.default_rng([seed, i])
                 world.reset(int(rng.integers(2**31)))
                 split = "test" if names[i] == "test" else "train"
-                conditions = randomize.randomize(world, rng, factors, split=split,
-                                                 ball_present=rng.random() >= absent_fraction)
+                conditions = randomize.randomize(
+                    world, rng, factors, split=split, ball_present=rng.random() >= absent_fraction
+                )
                 bgr = conditions.camera(world.render())
                 ball, props = labeller.masks()
                 yield Frame(bgr, ball, props, conditions, str(names[i]), i)
@@ -175,8 +182,16 @@ def _rle(mask):
     return rle, area, bbox
 
 
-def generate(n, seed, out_dir, factors=randomize.FACTORS, width=640, height=480,
-             absent_fraction=0.2, progress=False):
+def generate(
+    n,
+    seed,
+    out_dir,
+    factors=randomize.FACTORS,
+    width=640,
+    height=480,
+    absent_fraction=0.2,
+    progress=False,
+):
     """Write ``n`` labelled frames to ``out_dir`` as PNG images and COCO JSON, one file per split.
 
     Parameters are those of :func:`frames`; ``progress`` shows a tqdm bar on stderr (for the
@@ -185,32 +200,57 @@ def generate(n, seed, out_dir, factors=randomize.FACTORS, width=640, height=480,
     out_dir = Path(out_dir)
     (out_dir / "images").mkdir(parents=True, exist_ok=True)
     (out_dir / "annotations").mkdir(exist_ok=True)
-    coco = {name: {"info": {"description": "Q1 course synthetic red-ball frames",
-                            "seed": int(seed), "factors": list(factors)},
-                   "images": [], "annotations": [], "categories": list(CATEGORIES)}
-            for name in SPLITS}
+    coco = {
+        name: {
+            "info": {
+                "description": "Q1 course synthetic red-ball frames",
+                "seed": int(seed),
+                "factors": list(factors),
+            },
+            "images": [],
+            "annotations": [],
+            "categories": list(CATEGORIES),
+        }
+        for name in SPLITS
+    }
     stream = frames(n, seed, factors, width, height, absent_fraction)
     if progress:
         from tqdm import tqdm
+
         stream = tqdm(stream, total=n, unit="frame", file=sys.stderr)
     annotation_id = 0
     for frame in stream:
         file_name = f"images/{frame.index:06d}.png"
         cv2.imwrite(str(out_dir / file_name), frame.bgr)
         entry = coco[frame.split]
-        entry["images"].append({
-            "id": frame.index, "file_name": file_name, "width": width, "height": height,
-            "split": frame.split, "conditions": frame.conditions.to_dict(),
-            "ball_area": frame.ball_area, "ball_centroid": frame.ball_centroid,
-        })
+        entry["images"].append(
+            {
+                "id": frame.index,
+                "file_name": file_name,
+                "width": width,
+                "height": height,
+                "split": frame.split,
+                "conditions": frame.conditions.to_dict(),
+                "ball_area": frame.ball_area,
+                "ball_centroid": frame.ball_centroid,
+            }
+        )
         instances = [(1, frame.ball)] if frame.ball_area else []
         instances += [(2, mask) for mask in frame.distractors.values()]
         for category, mask in instances:
             rle, area, bbox = _rle(mask)
             annotation_id += 1
-            entry["annotations"].append({"id": annotation_id, "image_id": frame.index,
-                                         "category_id": category, "segmentation": rle,
-                                         "area": area, "bbox": bbox, "iscrowd": 0})
+            entry["annotations"].append(
+                {
+                    "id": annotation_id,
+                    "image_id": frame.index,
+                    "category_id": category,
+                    "segmentation": rle,
+                    "area": area,
+                    "bbox": bbox,
+                    "iscrowd": 0,
+                }
+            )
     paths = {}
     for name, content in coco.items():
         paths[name] = out_dir / "annotations" / f"{name}.json"
@@ -252,8 +292,9 @@ def load(out_dir, split):
                 distractors[f"distractor_{k}"] = mask
         c = dict(image["conditions"])
         c["ball_rgb"], c["distractors"] = tuple(c["ball_rgb"]), tuple(c["distractors"])
-        result.append(Frame(bgr, ball, distractors, randomize.Conditions(**c), image["split"],
-                            image["id"]))
+        result.append(
+            Frame(bgr, ball, distractors, randomize.Conditions(**c), image["split"], image["id"])
+        )
     return result
 
 
@@ -268,20 +309,41 @@ def main(argv=None):
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--width", type=int, default=640)
     gen.add_argument("--height", type=int, default=480)
-    gen.add_argument("--factors", nargs="+", default=list(randomize.FACTORS),
-                     choices=randomize.FACTORS, help="factors to randomise (default all)")
+    gen.add_argument(
+        "--factors",
+        nargs="+",
+        default=list(randomize.FACTORS),
+        choices=randomize.FACTORS,
+        help="factors to randomise (default all)",
+    )
     train = sub.add_parser("train", help="train the learned detector and export it to ONNX")
-    train.add_argument("--data", type=Path, default=None,
-                       help="a data set folder (its train split); default: render frames")
-    train.add_argument("-n", type=int, default=None,
-                       help="frames to render when --data is not given (default: the shipped model's)")
+    train.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="a data set folder (its train split); default: render frames",
+    )
+    train.add_argument(
+        "-n",
+        type=int,
+        default=None,
+        help="frames to render when --data is not given (default: the shipped model's)",
+    )
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--out", type=Path, default=None,
-                       help="ONNX file to write (default: the packaged model)")
+    train.add_argument(
+        "--out", type=Path, default=None, help="ONNX file to write (default: the packaged model)"
+    )
     args = parser.parse_args(argv)
     if args.command == "generate":
-        paths = generate(args.n, args.seed, args.out_dir, tuple(args.factors), args.width,
-                         args.height, progress=True)
+        paths = generate(
+            args.n,
+            args.seed,
+            args.out_dir,
+            tuple(args.factors),
+            args.width,
+            args.height,
+            progress=True,
+        )
         for name, path in paths.items():
             print(f"{name}: {path}")
         return 0

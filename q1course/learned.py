@@ -32,8 +32,24 @@ TRAINING = {"n": 300, "seed": 0, "hidden": (20,), "samples_per_frame": 500, "max
 WORK_WIDTH = 240
 """Frames are classified at this width (height in proportion): 7x fewer pixels than 640x480."""
 
-FEATURES = ("b", "g", "r", "b_rel", "g_rel", "r_rel", "b_str", "g_str", "r_str",
-            "chroma_g", "chroma_r", "hue_cos", "hue_sin", "sat", "val", "red_minus_local")
+FEATURES = (
+    "b",
+    "g",
+    "r",
+    "b_rel",
+    "g_rel",
+    "r_rel",
+    "b_str",
+    "g_str",
+    "r_str",
+    "chroma_g",
+    "chroma_r",
+    "hue_cos",
+    "hue_sin",
+    "sat",
+    "val",
+    "red_minus_local",
+)
 """The per-pixel features, in the order :func:`features` returns them."""
 
 _MIN_AREA = 30.0  # blob area in pixels at 640x480 below which nothing is reported (scaled by size)
@@ -77,9 +93,18 @@ def features(bgr):
     sat = hsv[:, :, 1].astype(np.float32) * np.float32(1 / 255)
     # Local contrast: how much redder a pixel is than its 9x9 neighbourhood.
     red_excess = rel[:, :, 2] - 0.5 * (rel[:, :, 0] + rel[:, :, 1])
-    columns = (img, rel, stretched, chroma[:, :, :1], chroma[:, :, 1:],
-               (np.cos(hue) * sat)[:, :, None], (np.sin(hue) * sat)[:, :, None], sat[:, :, None],
-               img.max(axis=2, keepdims=True), (red_excess - cv2.blur(red_excess, (9, 9)))[:, :, None])
+    columns = (
+        img,
+        rel,
+        stretched,
+        chroma[:, :, :1],
+        chroma[:, :, 1:],
+        (np.cos(hue) * sat)[:, :, None],
+        (np.sin(hue) * sat)[:, :, None],
+        sat[:, :, None],
+        img.max(axis=2, keepdims=True),
+        (red_excess - cv2.blur(red_excess, (9, 9)))[:, :, None],
+    )
     return np.concatenate(columns, axis=2).reshape(-1, len(FEATURES))
 
 
@@ -109,8 +134,9 @@ class LearnedDetector:
         if isinstance(model, (str, Path)):
             path = Path(model)
             if not path.exists():
-                raise FileNotFoundError(f"model: no ONNX file at {path}; build it with "
-                                        "'python -m q1course data train'")
+                raise FileNotFoundError(
+                    f"model: no ONNX file at {path}; build it with 'python -m q1course data train'"
+                )
             model = path.read_bytes()
         if not isinstance(model, bytes):
             raise TypeError(f"model must be ONNX bytes or a file path, got {type(model).__name__}")
@@ -150,8 +176,11 @@ class LearnedDetector:
         if center is None:
             return None
         # Pixel centres: x_small + 0.5 spans scale pixels of the full frame.
-        return vision.Target(x=float((center[0] + 0.5) * scale - 0.5),
-                             y=float((center[1] + 0.5) * scale - 0.5), area=float(area * scale**2))
+        return vision.Target(
+            x=float((center[0] + 0.5) * scale - 0.5),
+            y=float((center[1] + 0.5) * scale - 0.5),
+            area=float(area * scale**2),
+        )
 
     __call__ = find_target
 
@@ -171,7 +200,7 @@ class ArticleDetector:
 
 
 def load_detector(path=MODEL_PATH, threads=1):
-    """The shipped learned detector (or the ONNX model at ``path``); see :class:`LearnedDetector`."""
+    """The shipped learned detector (or the ONNX model at ``path``): a :class:`LearnedDetector`."""
     return LearnedDetector(path, threads)
 
 
@@ -219,8 +248,13 @@ def training_pixels(frames, samples_per_frame=TRAINING["samples_per_frame"], see
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def train(frames, seed=0, hidden=TRAINING["hidden"], samples_per_frame=TRAINING["samples_per_frame"],
-          max_iter=TRAINING["max_iter"]):
+def train(
+    frames,
+    seed=0,
+    hidden=TRAINING["hidden"],
+    samples_per_frame=TRAINING["samples_per_frame"],
+    max_iter=TRAINING["max_iter"],
+):
     """Train the per-pixel classifier on labelled frames and export it to ONNX.
 
     Parameters
@@ -252,7 +286,7 @@ def train(frames, seed=0, hidden=TRAINING["hidden"], samples_per_frame=TRAINING[
 
 
 def _fit(X, y, seed, hidden, max_iter):
-    """The scikit-learn pipeline (standardise, then MLP) fitted to pixel features ``X``, labels ``y``."""
+    """The scikit-learn pipeline (standardise, then MLP) fitted to features ``X``, labels ``y``."""
     import warnings
 
     from sklearn.exceptions import ConvergenceWarning
@@ -262,8 +296,14 @@ def _fit(X, y, seed, hidden, max_iter):
 
     if y.min() == y.max():
         raise ValueError("frames must contain both ball and non-ball pixels to train on")
-    clf = MLPClassifier(hidden_layer_sizes=tuple(hidden), max_iter=max_iter, random_state=seed,
-                        early_stopping=False, alpha=1e-4, batch_size=512)
+    clf = MLPClassifier(
+        hidden_layer_sizes=tuple(hidden),
+        max_iter=max_iter,
+        random_state=seed,
+        early_stopping=False,
+        alpha=1e-4,
+        batch_size=512,
+    )
     model = make_pipeline(StandardScaler(), clf)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # a fixed epoch budget, on purpose
@@ -300,6 +340,7 @@ def build(data=None, n=None, seed=0, out=None, progress=False):
         frames = dataset.frames(TRAINING["n"] if n is None else n, seed, splits="train")
     if progress:
         from tqdm import tqdm
+
         frames = tqdm(frames, unit="frame", file=sys.stderr, desc="frames")
     start = time.perf_counter()
     model = train(list(frames), seed=seed)
@@ -307,8 +348,10 @@ def build(data=None, n=None, seed=0, out=None, progress=False):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(model)
     if progress:
-        print(f"trained in {time.perf_counter() - start:.1f} s, {len(model) / 1e3:.0f} kB",
-              file=sys.stderr)
+        print(
+            f"trained in {time.perf_counter() - start:.1f} s, {len(model) / 1e3:.0f} kB",
+            file=sys.stderr,
+        )
     return out
 
 
@@ -378,7 +421,8 @@ def evaluate(detector, frames, tolerance=8.0, min_visible=20):
                 errors.append(error)
                 hits += error <= tolerance
     return Evaluation(
-        n_visible=visible, n_empty=empty,
+        n_visible=visible,
+        n_empty=empty,
         hit_rate=hits / visible if visible else float("nan"),
         false_alarm_rate=alarms / empty if empty else float("nan"),
         precision=hits / reports if reports else float("nan"),

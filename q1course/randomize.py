@@ -22,8 +22,17 @@ import numpy as np
 
 from q1course import _checks
 
-FACTORS = ("light_colour", "intensity", "light_direction", "haze", "materials", "ball_shade",
-           "distractors", "occlusion", "camera")
+FACTORS = (
+    "light_colour",
+    "intensity",
+    "light_direction",
+    "haze",
+    "materials",
+    "ball_shade",
+    "distractors",
+    "occlusion",
+    "camera",
+)
 """The factors :func:`draw` can randomise, each switchable alone."""
 
 LIGHTS = ("overhead", "side_spot", "back_light")
@@ -148,8 +157,16 @@ def colour_of_temperature(kelvin):
     kelvin = _checks.real_number("kelvin", kelvin, minimum=1000)
     t = kelvin / 100
     r = 255.0 if t <= 66 else 329.698727446 * (t - 60) ** -0.1332047592
-    g = 99.4708025861 * math.log(t) - 161.1195681661 if t <= 66 else 288.1221695283 * (t - 60) ** -0.0755148492
-    b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.5177312231 * math.log(t - 10) - 305.0447927307)
+    g = (
+        99.4708025861 * math.log(t) - 161.1195681661
+        if t <= 66
+        else 288.1221695283 * (t - 60) ** -0.0755148492
+    )
+    b = (
+        255.0
+        if t >= 66
+        else (0.0 if t <= 19 else 138.5177312231 * math.log(t - 10) - 305.0447927307)
+    )
     rgb = np.clip([r, g, b], 0, 255) / 255
     return tuple(float(v) for v in rgb / rgb.max())
 
@@ -184,8 +201,10 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
     Conditions
     """
     if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), "
-                        f"got {type(rng).__name__}")
+        raise TypeError(
+            f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), "
+            f"got {type(rng).__name__}"
+        )
     factors = _check_factors(factors)
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
@@ -211,7 +230,9 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
     on = set(factors)
     default = Conditions()
     return Conditions(
-        colour_temperature=float(temperature) if "light_colour" in on else default.colour_temperature,
+        colour_temperature=float(temperature)
+        if "light_colour" in on
+        else default.colour_temperature,
         intensity=intensity if "intensity" in on else 1.0,
         light=str(light) if "light_direction" in on else "overhead",
         haze=float(haze) if "haze" in on else 0.0,
@@ -222,8 +243,10 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
         occlusion=float(occlusion) if "occlusion" in on and ball_present else 0.0,
         noise=float(noise) if "camera" in on else 0.0,
         exposure=exposure if "camera" in on else 1.0,
-        ball_present=bool(ball_present), ball_distance=float(distance),
-        ball_bearing=float(bearing), seed=seed,
+        ball_present=bool(ball_present),
+        ball_distance=float(distance),
+        ball_bearing=float(bearing),
+        seed=seed,
     )
 
 
@@ -235,10 +258,14 @@ def _defaults(world):
     if world not in _DEFAULTS:
         m = world.model
         _DEFAULTS[world] = {
-            "light_pos": m.light_pos.copy(), "light_dir": m.light_dir.copy(),
-            "light_type": m.light_type.copy(), "light_cutoff": m.light_cutoff.copy(),
-            "light_exponent": m.light_exponent.copy(), "light_attenuation": m.light_attenuation.copy(),
-            "mat_rgba": m.mat_rgba.copy(), "geom_rgba": m.geom_rgba.copy(),
+            "light_pos": m.light_pos.copy(),
+            "light_dir": m.light_dir.copy(),
+            "light_type": m.light_type.copy(),
+            "light_cutoff": m.light_cutoff.copy(),
+            "light_exponent": m.light_exponent.copy(),
+            "light_attenuation": m.light_attenuation.copy(),
+            "mat_rgba": m.mat_rgba.copy(),
+            "geom_rgba": m.geom_rgba.copy(),
         }
     return _DEFAULTS[world]
 
@@ -254,8 +281,16 @@ def apply(world, conditions):
     import mujoco  # the world has loaded it already, with the right OpenGL backend
 
     m, saved = world.model, _defaults(world)
-    for key in ("light_pos", "light_dir", "light_type", "light_cutoff", "light_exponent",
-                "light_attenuation", "mat_rgba", "geom_rgba"):
+    for key in (
+        "light_pos",
+        "light_dir",
+        "light_type",
+        "light_cutoff",
+        "light_exponent",
+        "light_attenuation",
+        "mat_rgba",
+        "geom_rgba",
+    ):
         getattr(m, key)[:] = saved[key]
     c = conditions
     tint = np.array(colour_of_temperature(c.colour_temperature))
@@ -275,7 +310,10 @@ def apply(world, conditions):
     rng = np.random.default_rng([c.seed, 1])
     if c.ball_present:
         angle = pose.yaw + c.ball_bearing
-        ball = (pose.x + c.ball_distance * math.cos(angle), pose.y + c.ball_distance * math.sin(angle))
+        ball = (
+            pose.x + c.ball_distance * math.cos(angle),
+            pose.y + c.ball_distance * math.sin(angle),
+        )
     else:  # behind the robot: out of the 65-degree-wide view
         angle = pose.yaw + math.pi + c.ball_bearing
         ball = (pose.x + 0.6 * math.cos(angle), pose.y + 0.6 * math.sin(angle))
@@ -304,14 +342,21 @@ def apply(world, conditions):
     for name in ("orange_box", "magenta_box", "red_block", "occluder"):
         world.hide_prop(name)
     # Props stand at bearings 7+ degrees away from the ball's so they never cover it.
-    free = [b for b in np.radians(np.arange(-24, 25, 6.0))
-            if abs(b - c.ball_bearing) > math.radians(7) or not c.ball_present]
+    free = [
+        b
+        for b in np.radians(np.arange(-24, 25, 6.0))
+        if abs(b - c.ball_bearing) > math.radians(7) or not c.ball_present
+    ]
     bearings = rng.choice(free, size=len(c.distractors), replace=False) if c.distractors else []
     for name, bearing in zip(c.distractors, bearings):
         distance = rng.uniform(0.5, 2.3)
         angle = pose.yaw + float(bearing)
-        world.place_prop(name, pose.x + distance * math.cos(angle), pose.y + distance * math.sin(angle),
-                         yaw=rng.uniform(0, math.pi))
+        world.place_prop(
+            name,
+            pose.x + distance * math.cos(angle),
+            pose.y + distance * math.sin(angle),
+            yaw=rng.uniform(0, math.pi),
+        )
     if c.occlusion > 0:
         # A thin panel 12 cm wide, 15 cm in front of the ball, shifted sideways so its edge
         # crosses the ball's width at the drawn fraction.
@@ -321,8 +366,12 @@ def apply(world, conditions):
         edge = (1 - 2 * c.occlusion) * _BALL_RADIUS * ahead / c.ball_distance
         offset = side * (edge + _OCCLUDER_HALF_WIDTH)
         normal = bearing + math.pi / 2
-        world.place_prop("occluder", pose.x + ahead * math.cos(bearing) + offset * math.cos(normal),
-                         pose.y + ahead * math.sin(bearing) + offset * math.sin(normal), yaw=bearing)
+        world.place_prop(
+            "occluder",
+            pose.x + ahead * math.cos(bearing) + offset * math.cos(normal),
+            pose.y + ahead * math.sin(bearing) + offset * math.sin(normal),
+            yaw=bearing,
+        )
     return conditions
 
 

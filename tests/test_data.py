@@ -31,8 +31,7 @@ def test_labels_are_the_simulators_ground_truth(frames):
     rng = np.random.default_rng([SEED, 0])
     with World(seed=int(rng.integers(2**31)), width=160, height=120) as world:
         split = "test" if frames[0].split == "test" else "train"
-        conditions = randomize.randomize(world, rng, split=split,
-                                         ball_present=rng.random() >= 0.2)
+        conditions = randomize.randomize(world, rng, split=split, ball_present=rng.random() >= 0.2)
         assert conditions == frames[0].conditions
         assert np.array_equal(world.ball_mask(), frames[0].ball)
         assert np.array_equal(conditions.camera(world.render()), frames[0].bgr)
@@ -103,8 +102,9 @@ def test_rle_is_standard_coco(dataset):
     ann = next(a for a in json.loads(paths["train"].read_text())["annotations"])
     assert set(ann["segmentation"]) == {"size", "counts"}
     assert isinstance(ann["segmentation"]["counts"], str)
-    decoded = coco_mask.decode({"size": ann["segmentation"]["size"],
-                                "counts": ann["segmentation"]["counts"].encode()})
+    decoded = coco_mask.decode(
+        {"size": ann["segmentation"]["size"], "counts": ann["segmentation"]["counts"].encode()}
+    )
     assert decoded.sum() == ann["area"]
 
 

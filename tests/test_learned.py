@@ -1,4 +1,4 @@
-"""The learned detector: reproducible training, ONNX = scikit-learn, the article's contract, scores."""
+"""The learned detector: reproducible training, ONNX = scikit-learn, the contract, the scores."""
 
 import numpy as np
 import onnxruntime as ort
@@ -45,7 +45,10 @@ def test_onnx_model_computes_what_scikit_learn_does(small_frames):
 def test_features_have_one_row_per_working_pixel():
     f = learned.features(np.zeros((480, 640, 3), np.uint8))
     assert f.shape == (240 * 180, len(learned.FEATURES)) and f.dtype == np.float32
-    assert learned.features(np.zeros((60, 80, 3), np.uint8)).shape == (80 * 60, len(learned.FEATURES))
+    assert learned.features(np.zeros((60, 80, 3), np.uint8)).shape == (
+        80 * 60,
+        len(learned.FEATURES),
+    )
 
 
 def test_shipped_model_is_small_and_loads(detector):
@@ -66,19 +69,25 @@ def test_agrees_with_the_article_in_the_articles_light(detector):
     assert learned.iou(detector.mask(frame.bgr), frame.ball) > 0.7
 
 
-@pytest.mark.parametrize("conditions", [
-    {"colour_temperature": 2200, "intensity": 0.3},  # dim tungsten
-    {"light": "back_light"},
-    {"haze": 0.45, "exposure": 1.8},
-])
+@pytest.mark.parametrize(
+    "conditions",
+    [
+        {"colour_temperature": 2200, "intensity": 0.3},  # dim tungsten
+        {"light": "back_light"},
+        {"haze": 0.45, "exposure": 1.8},
+    ],
+)
 def test_finds_the_ball_where_the_article_fails(detector, conditions):
     frame = _scene(ball_distance=1.0, **conditions)
     truth = frame.ball_centroid
     ours = detector.find_target(frame.bgr)
     assert ours is not None and np.hypot(ours.x - truth[0], ours.y - truth[1]) <= 8
     article = vision.find_target(frame.bgr)
-    assert article is None or np.hypot(article.x - truth[0], article.y - truth[1]) > 8 \
+    assert (
+        article is None
+        or np.hypot(article.x - truth[0], article.y - truth[1]) > 8
         or learned.iou(learned.ArticleDetector().mask(frame.bgr), frame.ball) < 0.5
+    )
 
 
 def test_reports_nothing_without_a_ball(detector):

@@ -1,4 +1,4 @@
-"""Randomised worlds: seeded draws, each factor alone, held-out conditions, and what the camera sees."""
+"""Randomised worlds: seeded draws, each factor alone, held-out conditions, what the camera sees."""
 
 import dataclasses
 
@@ -30,10 +30,17 @@ def test_draws_are_seeded():
 
 @pytest.mark.parametrize("factor", FACTORS)
 def test_each_factor_alone_changes_only_its_own_fields(factor):
-    own = {"light_colour": {"colour_temperature"}, "intensity": {"intensity"},
-           "light_direction": {"light"}, "haze": {"haze"}, "materials": {"floor", "wall"},
-           "ball_shade": {"ball_rgb"}, "distractors": {"distractors"}, "occlusion": {"occlusion"},
-           "camera": {"noise", "exposure"}}[factor]
+    own = {
+        "light_colour": {"colour_temperature"},
+        "intensity": {"intensity"},
+        "light_direction": {"light"},
+        "haze": {"haze"},
+        "materials": {"floor", "wall"},
+        "ball_shade": {"ball_rgb"},
+        "distractors": {"distractors"},
+        "occlusion": {"occlusion"},
+        "camera": {"noise", "exposure"},
+    }[factor]
     ever_changed = set()
     for seed in range(6):
         base = dataclasses.asdict(randomize.draw(np.random.default_rng(seed), factors=()))
@@ -65,7 +72,7 @@ def test_colour_temperature_matches_the_black_body_order():
 def test_warm_light_tints_the_rendered_image(world):
     warm, _ = _show(world, Conditions(colour_temperature=2200))
     cool, _ = _show(world, Conditions(colour_temperature=10000))
-    ratio = lambda img: img[..., 2].mean() / max(img[..., 0].mean(), 1)  # noqa: E731 (R / B)
+    ratio = lambda img: img[..., 2].mean() / max(img[..., 0].mean(), 1)  # red over blue
     assert ratio(warm) > 1.5 * ratio(cool)
 
 
@@ -89,8 +96,10 @@ def test_absent_ball_is_out_of_view_and_present_ball_in_it(world):
 
 
 def test_occlusion_hides_the_drawn_fraction_of_the_ball(world):
-    areas = [np.count_nonzero(_show(world, Conditions(ball_distance=0.8, occlusion=f))[1])
-             for f in (0.0, 0.3, 0.6)]
+    areas = [
+        np.count_nonzero(_show(world, Conditions(ball_distance=0.8, occlusion=f))[1])
+        for f in (0.0, 0.3, 0.6)
+    ]
     assert areas[0] > areas[1] > areas[2] > 0
     assert 0.25 < areas[2] / areas[0] < 0.65  # 60 % of the width: about half the disc's area
 

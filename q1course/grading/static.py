@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 _DYNAMIC_BUILTINS = {"exec", "eval", "compile", "__import__"}  # only as bare names or from builtins
 _DYNAMIC_METHODS = {"run_cell", "run_cell_magic", "safe_execfile"}  # IPython's, as attributes
 _DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
-_PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
+_PUBLIC_GRADING = {"selfcheck", "selfcheck05", "stopping"}  # what exercise notebooks may import from q1course.grading
 
 
 @dataclass
