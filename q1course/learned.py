@@ -13,6 +13,7 @@ in ``q1course/assets/learned/`` and ``q1course data train`` rebuilds it from its
 ``mask(bgr)``. :func:`evaluate` scores any such detector on labelled frames.
 """
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -430,3 +431,120 @@ def evaluate(detector, frames, tolerance=8.0, min_visible=20):
         iou=float(np.mean(ious)) if ious else float("nan"),
         median_error=float(np.median(errors)) if errors else float("nan"),
     )
+
+
+# --- the data loop ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoopRound:
+    """One round of :func:`data_loop`: how the model of that round did in its episodes.
+
+    Attributes
+    ----------
+    round : int
+        0 is the starting model; round ``k`` uses the model retrained after ``k`` rounds.
+    frames : int
+        Camera frames seen in the round's episodes.
+    failures : int
+        Of them, frames where the detector was wrong (a miss, a centroid more than 8 px off, or
+        a report without a ball in view).
+    training_frames : int
+        Size of the training set the round's model was trained on.
+    """
+
+    round: int
+    frames: int
+    failures: int
+    training_frames: int
+
+    @property
+    def failure_rate(self):
+        """Failures per frame seen."""
+        return self.failures / self.frames if self.frames else float("nan")
+
+
+class _Recorder:
+    """A detector for ``loop.follow`` that also keeps the frames it got wrong (with their truth)."""
+
+    def __init__(self, world, detector, conditions, tolerance=8.0, min_visible=20):
+        self.world, self.detector, self.conditions = world, detector, conditions
+        self.tolerance, self.min_visible = tolerance, min_visible
+        self.failures, self.frames = [], 0
+
+    def __call__(self, bgr):
+        from q1course import data
+
+        seen = self.conditions.camera(bgr)
+        target = self.detector.find_target(seen)
+        truth = self.world.ball_mask()  # the world is still at the frame's instant
+        frame = data.Frame(seen, truth, {}, self.conditions, "train", self.frames)
+        self.frames += 1
+        area = frame.ball_area
+        if area == 0:
+            wrong = target is not None
+        elif area >= self.min_visible:
+            x, y = frame.ball_centroid
+            wrong = target is None or math.hypot(target.x - x, target.y - y) > self.tolerance
+        else:
+            wrong = False  # a sliver at the edge: no verdict
+        if wrong:
+            self.failures.append(frame)
+        return target
+
+
+def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0, max_added=40,
+              width=320, height=240, **training):
+    """The article's data loop at small scale: deploy, record the failures, retrain, repeat.
+
+    Each round runs ``episodes`` closed-loop episodes (``loop.follow`` with the article's
+    controller) in new randomised worlds with the current model, keeps the camera frames where
+    it was wrong against the simulator's ground truth, adds up to ``max_added`` of them (evenly
+    spread) to the training set and retrains with the same seed.
+
+    Parameters
+    ----------
+    frames : list of data.Frame
+        The starting training set.
+    rounds : int
+        Retraining rounds (the history has ``rounds + 1`` entries, the first the starting model).
+    episodes : int
+        Episodes per round.
+    seed : int
+        Seeds the worlds (fresh ones every round) and the training.
+    duration, camera_hz : float
+        Length (simulated seconds) and camera rate (Hz) of each episode.
+    max_added : int
+        Most failure frames added per round.
+    width, height : int
+        The episodes' camera size in pixels.
+    **training
+        Passed to :func:`train` (``hidden``, ``samples_per_frame``, ``max_iter``).
+
+    Returns
+    -------
+    model : bytes
+        The last round's ONNX model.
+    history : list of LoopRound
+    """
+    from q1course import loop, randomize, sim
+
+    training_set = list(frames)
+    model = train(training_set, seed=seed, **training)
+    history = []
+    with sim.World(seed=0, width=width, height=height) as world:
+        for round_ in range(rounds + 1):
+            detector = LearnedDetector(model)
+            failures, seen = [], 0
+            for episode in range(episodes):
+                rng = np.random.default_rng([seed, round_, episode])
+                world.reset(int(rng.integers(2**31)))
+                conditions = randomize.randomize(world, rng, split="train")
+                recorder = _Recorder(world, detector, conditions)
+                loop.follow(world, detector=recorder, duration=duration, camera_hz=camera_hz)
+                failures += recorder.failures
+                seen += recorder.frames
+            history.append(LoopRound(round_, seen, len(failures), len(training_set)))
+            if round_ < rounds and failures:
+                step = max(1, math.ceil(len(failures) / max_added))
+                training_set += failures[::step][:max_added]
+                model = train(training_set, seed=seed, **training)
+    return model, history

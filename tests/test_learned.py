@@ -150,3 +150,31 @@ def test_bad_inputs_get_clear_errors(tmp_path, detector):
         learned.load_detector(tmp_path / "none.onnx")
     with pytest.raises(ValueError, match="grayscale"):
         detector.find_target(np.zeros((48, 64), np.uint8))
+
+
+def test_data_loop_records_true_failures_and_retrains(small_frames):
+    kwargs = {"hidden": (6,), "samples_per_frame": 200, "max_iter": 5}
+    model, history = learned.data_loop(small_frames, rounds=1, episodes=1, seed=3, duration=2.0,
+                                       camera_hz=5.0, max_added=5, width=160, height=120, **kwargs)
+    assert [r.round for r in history] == [0, 1]
+    assert all(r.frames == 10 for r in history)  # 2 s at 5 Hz
+    assert history[0].training_frames == len(small_frames)
+    added = history[1].training_frames - len(small_frames)
+    assert 0 <= added <= min(5, history[0].failures)
+    assert (added > 0) == (history[0].failures > 0)
+    assert isinstance(model, bytes) and (added == 0 or model != learned.train(small_frames, 3, **kwargs))
+
+
+def test_the_loops_recorder_judges_frames_by_the_ground_truth(detector):
+    class Blind:
+        def find_target(self, bgr):
+            return None
+
+    with sim.World(seed=5) as world:
+        conditions = randomize.apply(world, Conditions(ball_distance=1.0))
+        blind = learned._Recorder(world, Blind(), conditions)
+        seeing = learned._Recorder(world, detector, conditions)
+        for recorder in (blind, seeing):
+            recorder(world.render())
+        assert len(blind.failures) == 1 and not seeing.failures  # the ball is in plain view
+        assert np.array_equal(blind.failures[0].ball, world.ball_mask())
