@@ -162,7 +162,8 @@ def test_data_loop_records_true_failures_and_retrains(small_frames):
     added = history[1].training_frames - len(small_frames)
     assert 0 <= added <= min(5, history[0].failures)
     assert (added > 0) == (history[0].failures > 0)
-    assert isinstance(model, bytes) and (added == 0 or model != learned.train(small_frames, 3, **kwargs))
+    assert isinstance(model, bytes)
+    assert added == 0 or model != learned.train(small_frames, 3, **kwargs)  # retrained on more
 
 
 def test_the_loops_recorder_judges_frames_by_the_ground_truth(detector):
