@@ -443,7 +443,7 @@ class LoopRound:
     round : int
         0 is the starting model; round ``k`` uses the model retrained after ``k`` rounds.
     frames : int
-        Camera frames seen in the round's episodes.
+        Camera frames seen in the round's measuring episodes (the same worlds every round).
     failures : int
         Of them, frames where the detector was wrong (a miss, a centroid more than 8 px off, or
         a report without a ball in view).
@@ -495,10 +495,11 @@ def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0
               width=320, height=240, **training):
     """The article's data loop at small scale: deploy, record the failures, retrain, repeat.
 
-    Each round runs ``episodes`` closed-loop episodes (``loop.follow`` with the article's
-    controller) in new randomised worlds with the current model, keeps the camera frames where
-    it was wrong against the simulator's ground truth, adds up to ``max_added`` of them (evenly
-    spread) to the training set and retrains with the same seed.
+    Each round measures the current model in ``episodes`` closed-loop episodes (``loop.follow``
+    with the article's controller) in fixed randomised worlds, the same every round and never
+    trained on. Then it deploys the model in ``episodes`` fresh randomised worlds, keeps the
+    camera frames where it was wrong against the simulator's ground truth, adds up to
+    ``max_added`` of them (evenly spread) to the training set and retrains with the same seed.
 
     Parameters
     ----------
@@ -507,9 +508,10 @@ def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0
     rounds : int
         Retraining rounds (the history has ``rounds + 1`` entries, the first the starting model).
     episodes : int
-        Episodes per round.
+        Episodes per round, both to measure and to collect failures.
     seed : int
-        Seeds the worlds (fresh ones every round) and the training.
+        Seeds the worlds (the measuring ones, and fresh ones to learn from every round) and the
+        training.
     duration, camera_hz : float
         Length (simulated seconds) and camera rate (Hz) of each episode.
     max_added : int
@@ -531,19 +533,27 @@ def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0
     model = train(training_set, seed=seed, **training)
     history = []
     with sim.World(seed=0, width=width, height=height) as world:
+
+        def run(detector, key, episode):
+            # One closed-loop episode in the randomised world drawn from (seed, key, episode).
+            rng = np.random.default_rng([seed, key, episode])
+            world.reset(int(rng.integers(2**31)))
+            conditions = randomize.randomize(world, rng, split="train")
+            recorder = _Recorder(world, detector, conditions)
+            loop.follow(world, detector=recorder, duration=duration, camera_hz=camera_hz)
+            return recorder
+
         for round_ in range(rounds + 1):
             detector = LearnedDetector(model)
-            failures, seen = [], 0
-            for episode in range(episodes):
-                rng = np.random.default_rng([seed, round_, episode])
-                world.reset(int(rng.integers(2**31)))
-                conditions = randomize.randomize(world, rng, split="train")
-                recorder = _Recorder(world, detector, conditions)
-                loop.follow(world, detector=recorder, duration=duration, camera_hz=camera_hz)
-                failures += recorder.failures
-                seen += recorder.frames
-            history.append(LoopRound(round_, seen, len(failures), len(training_set)))
-            if round_ < rounds and failures:
+            # Measured in the same worlds every round, never trained on: rounds compare fairly.
+            checks = [run(detector, 0, e) for e in range(episodes)]
+            history.append(LoopRound(round_, sum(r.frames for r in checks),
+                                     sum(len(r.failures) for r in checks), len(training_set)))
+            if round_ == rounds:
+                break
+            # Deployed in fresh worlds; what it gets wrong there joins the training set.
+            failures = [f for e in range(episodes) for f in run(detector, round_ + 1, e).failures]
+            if failures:
                 step = max(1, math.ceil(len(failures) / max_added))
                 training_set += failures[::step][:max_added]
                 model = train(training_set, seed=seed, **training)
