@@ -21,7 +21,7 @@ import article
 import cv2
 import numpy as np
 
-from q1course import ASSETS, _checks, vision
+from q1course import ASSETS, _checks, fast, vision
 
 article_detector = article.detector
 
@@ -76,10 +76,11 @@ def bench_detector(repeats):
         got = None if target is None else (int(target.x), int(target.y))
         if got != expected:
             mismatches.append(name)
-    # Where the difference comes from: the colour mask (one 3-channel inRange for RED instead of
-    # two, see vision._hsv_mask) and what checking the inputs costs.
+    # Where time can be cut: the colour mask (one 3-channel inRange for RED instead of two, see
+    # q1course.fast.one_range_mask; vision keeps the article's two) and what checking inputs costs.
     hsv_plain, hsv_ours, checks = [], [], []
     boxes = vision._check_ranges(vision.RED)
+    gap = fast.hue_gap(boxes)
 
     def plain_mask(image):
         hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
@@ -89,7 +90,7 @@ def bench_detector(repeats):
         )
 
     def our_mask(image):
-        return vision._hsv_mask(image, boxes)
+        return fast._one_range_mask(image, boxes, gap)
 
     for repeat in range(repeats):
         for _, image in frames:
@@ -115,7 +116,8 @@ def bench_detector(repeats):
     print(f"  ratio find_target / plain   {ours_ms / plain_ms:.3f}  (must be <= 1.0)")
     mask_ours, mask_plain = _median_ms(hsv_ours), _median_ms(hsv_plain)
     print(
-        f"  colour mask alone: {mask_ours:.3f} ms (one inRange, minus the hue gap) vs "
+        f"  colour mask alone: {mask_ours:.3f} ms (fast.one_range_mask: one inRange minus the "
+        f"hue gap) vs "
         f"{mask_plain:.3f} ms (two inRange + OR), ratio {mask_ours / mask_plain:.3f}"
     )
     print(f"  input checks: {1e3 * _median_ms(checks):.1f} us per call")

@@ -5,8 +5,7 @@ contour -> centroid from its image moments. What it hands on is a :class:`Target
 publishes it as a ``PointStamped`` on ``/target_position``), or ``None`` when nothing red is seen.
 """
 
-import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import cv2
@@ -36,11 +35,17 @@ class Target:
         Centroid of the blob in pixels (column, row; origin top-left).
     area : float
         Area of the blob's contour in pixels.
+    stamp : float or None
+        When the image was captured (seconds, any clock), copied from the image, not the time of
+        processing: the article's ``PointStamped`` header should carry ``msg.header.stamp``.
+        ``None`` when the image had no stamp (``find_target`` is given a bare array). Like a
+        message header, it is left out of the repr and of ``==`` (same detection, any time).
     """
 
     x: float
     y: float
     area: float
+    stamp: float = field(default=None, repr=False, compare=False)
 
 
 def _check_ranges(ranges):
@@ -92,40 +97,14 @@ def hsv_mask(bgr, ranges=RED):
 
 
 def _hsv_mask(bgr, boxes):
+    # The article's mask: one inRange per box, OR-ed. Not "+": two 255s would wrap to 254 in
+    # uint8 wherever boxes overlap. q1course.fast shows quicker ways to the same pixels.
     hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-    gap = _hue_gap(tuple(boxes))
-    if gap is not None:
-        # Same pixels as OR-ing one inRange per box, for less work: when the boxes share their S
-        # and V bounds and the hues they leave out form one interval (the article's RED leaves out
-        # 11..159), the mask is "S and V in bounds" minus "hue in the gap". 0/255 masks, so the
-        # saturating subtraction is "and not". One 3-channel inRange instead of two.
-        (_, s_low, v_low), (_, s_high, v_high) = boxes[0]
-        mask = cv2.inRange(hsv, (0, s_low, v_low), (255, s_high, v_high))
-        hue_gap = cv2.inRange(cv2.extractChannel(hsv, 0), gap[0], gap[1])
-        return cv2.subtract(mask, hue_gap, dst=mask)
     mask = None
     for lower, upper in boxes:
         box_mask = cv2.inRange(hsv, np.array(lower, np.uint8), np.array(upper, np.uint8))
-        mask = box_mask if mask is None else cv2.bitwise_or(mask, box_mask, dst=mask)
+        mask = box_mask if mask is None else cv2.bitwise_or(mask, box_mask)
     return mask
-
-
-@functools.lru_cache(maxsize=64)
-def _hue_gap(boxes):
-    """``(first, last)`` hue that no box covers, when that is one interval and all boxes share their
-    S and V bounds; else ``None`` (then the boxes are OR-ed one by one)."""
-    if len(boxes) < 2:
-        return None
-    (_, *sv_low), (_, *sv_high) = boxes[0]
-    if any(list(lower[1:]) != sv_low or list(upper[1:]) != sv_high for lower, upper in boxes):
-        return None
-    covered = np.zeros(180, bool)  # 8-bit hue is 0..179
-    for lower, upper in boxes:
-        covered[max(lower[0], 0) : max(min(upper[0], 179) + 1, 0)] = True
-    left_out = np.flatnonzero(~covered)
-    if left_out.size == 0 or left_out[-1] - left_out[0] + 1 != left_out.size:
-        return None
-    return int(left_out[0]), int(left_out[-1])
 
 
 def clean_mask(mask, kernel_size=5):
