@@ -233,27 +233,45 @@ class Tracker:
 
     def _search_window(self, bgr):
         height, width = bgr.shape[:2]
-        last = self._last
-        half = self.grow * math.sqrt(last.area / math.pi) + self.margin
-        x0, x1 = max(0, int(last.x - half)), min(width, int(last.x + half) + 1)
-        y0, y1 = max(0, int(last.y - half)), min(height, int(last.y + half) + 1)
-        self.window = (x0, y0, x1, y1)
-        crop = np.ascontiguousarray(bgr[y0:y1, x0:x1])
-        mask = vision._clean_mask(_one_range_mask(crop, self._boxes, self._gap), self._kernel_size)
-        # Inner edges only: at an image edge the window sees what the full frame sees.
-        edge = _MORPHOLOGY_REACH + 1
-        inner = np.zeros_like(mask)
-        if x0 > 0:
-            inner[:, :edge] = 255
-        if x1 < width:
-            inner[:, -edge:] = 255
-        if y0 > 0:
-            inner[:edge, :] = 255
-        if y1 < height:
-            inner[-edge:, :] = 255
-        if cv2.countNonZero(cv2.bitwise_and(mask, inner)):
-            return None  # something red crosses the window's edge: only the full frame can tell
-        return _target_of(mask, self._min_area, offset=(x0, y0))
+        self.window = _window(self._last, width, height, self.grow, self.margin)
+        return _window_target(
+            bgr, self.window, self._boxes, self._gap, self._kernel_size, self._min_area
+        )
+
+
+def _window(last, width, height, grow, margin):
+    """``(x0, y0, x1, y1)``, end exclusive: ``grow`` radii of ``last`` plus ``margin`` px around
+    its centroid, clipped to the image."""
+    half = grow * math.sqrt(last.area / math.pi) + margin
+    return (
+        max(0, int(last.x - half)),
+        max(0, int(last.y - half)),
+        min(width, int(last.x + half) + 1),
+        min(height, int(last.y + half) + 1),
+    )
+
+
+def _window_target(bgr, window, boxes, gap, kernel_size, min_area):
+    """The largest blob in ``window`` in full-image pixels; None when there is none or when
+    anything red touches an inner edge of the window."""
+    height, width = bgr.shape[:2]
+    x0, y0, x1, y1 = window
+    crop = np.ascontiguousarray(bgr[y0:y1, x0:x1])
+    mask = vision._clean_mask(_one_range_mask(crop, boxes, gap), kernel_size)
+    # Inner edges only: at an image edge the window sees what the full frame sees.
+    edge = _MORPHOLOGY_REACH + 1
+    inner = np.zeros_like(mask)
+    if x0 > 0:
+        inner[:, :edge] = 255
+    if x1 < width:
+        inner[:, -edge:] = 255
+    if y0 > 0:
+        inner[:edge, :] = 255
+    if y1 < height:
+        inner[-edge:, :] = 255
+    if cv2.countNonZero(cv2.bitwise_and(mask, inner)):
+        return None  # something red crosses the window's edge: only the full frame can tell
+    return _target_of(mask, min_area, offset=(x0, y0))
 
 
 # --- step 3: a smaller image ------------------------------------------------------------------
