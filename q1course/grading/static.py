@@ -18,6 +18,12 @@ _DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
 _PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
 
 
+def _is_public_grading(name):
+    """Whether an exercise may import ``q1course.grading.<name>``: the self-checks (``selfcheckNN``
+    per lesson too) and the stopping rule."""
+    return name in _PUBLIC_GRADING or (name.startswith("selfcheck") and name[9:].isdigit())
+
+
 @dataclass
 class Report:
     """What the static pass found in one notebook."""
@@ -193,8 +199,8 @@ def _find_hazards(module, report):
             for mod in modules:
                 if mod.split(".")[0] in _DYNAMIC_MODULES:
                     report.dynamic.append(f"line {node.lineno}: imports {mod}")
-                if mod.startswith("q1course.grading") and mod.split(".")[2:3] not in ([n] for n in _PUBLIC_GRADING):
-                    if not (isinstance(node, ast.ImportFrom) and all(a.name in _PUBLIC_GRADING for a in node.names)):
+                if mod.startswith("q1course.grading") and not _is_public_grading((mod.split(".") + [""])[2]):
+                    if not (isinstance(node, ast.ImportFrom) and all(_is_public_grading(a.name) for a in node.names)):
                         report.monkeypatches.append(f"line {node.lineno}: imports the grader ({mod})")
 
 

@@ -18,6 +18,7 @@ LESSONS = {
     "02_centroid": "q1course.grading.lesson02",
     "03_p_control_analysis": "q1course.grading.lesson03",
     "04_closed_loop_sim": "q1course.grading.lesson04",
+    "06_roi_tracker": "q1course.grading.lesson06",
 }
 """Exercise notebook stem -> module defining its ``TASKS``."""
 
