@@ -8,7 +8,8 @@ Prints (timings are only ever compared within this run, never asserted):
    pipeline (``benchmarks/article.py``) and of each ``q1course.fast`` variant, calls alternating,
    as ratios; their agreement with ``vision.find_target`` and the tracker's full-frame searches.
    Targets: tracker >= 3x faster than the article (moonshot 5x).
-3. Serial against pipelined loop (``latency.run_loop``): frames per second, latency, lag in frames,
+3. Which calls release the GIL (so that two threads can overlap them), then serial against
+   pipelined loop (``latency.run_loop``): frames per second, latency, lag in frames,
    with the article's detector and a slow one (the article's at 3x the resolution), then the same
    again in a subprocess with ``LP_NUM_THREADS=1`` (llvmpipe rasterising on one core).
 4. What each variant's latency buys (lesson 3's model): phase margin at the article's gain,
@@ -23,6 +24,7 @@ import os
 import statistics
 import subprocess
 import sys
+import threading
 import time
 
 import article
@@ -112,6 +114,45 @@ def bench_variants(frames, repeats):
     return {name: medians[name] / 1e3 for name in ("article (plain)", *variants)}
 
 
+def _spins_per_second(work):
+    """How fast a pure-Python thread counts while ``work()`` runs in this one (it only can if
+    ``work`` releases the GIL)."""
+    stop, counts = threading.Event(), []
+
+    def spin():
+        n = 0
+        while not stop.is_set():
+            n += 1
+        counts.append(n)
+
+    thread = threading.Thread(target=spin)
+    thread.start()
+    start = time.perf_counter()
+    work()
+    seconds = time.perf_counter() - start
+    stop.set()
+    thread.join()
+    return counts[0] / seconds
+
+
+def bench_gil():
+    print(
+        "3a. which calls release the GIL: a Python thread's pace during one long call, relative "
+        "to its pace while this thread sleeps (> 0: released; ~0: held for the whole call)"
+    )
+    big = np.zeros((3000, 4000, 3), np.uint8)
+    with sim.World(seed=0, width=640, height=480) as world:
+        world.render()
+        idle = _spins_per_second(lambda: time.sleep(0.3))
+        for label, work in (
+            ("World.render() (MuJoCo + llvmpipe)", world.render),
+            ("World.step(2 s): one mj_step call", lambda: world.step(2.0)),
+            ("vision.find_target, 4000x3000 (OpenCV)", lambda: vision.find_target(big)),
+            ("sum(range(2e7)): one C call holding it", lambda: sum(range(20_000_000))),
+        ):
+            print(f"   {label:<40} {_spins_per_second(work) / idle:5.2f}")
+
+
 def bench_pipeline(frames):
     threads = os.environ.get("LP_NUM_THREADS", "all cores")
     print(f"3. serial vs pipelined loop at 640x480, {frames} frames, LP_NUM_THREADS={threads}")
@@ -191,6 +232,7 @@ def main(argv=None):
     bench_stages(frames)
     episode_frames, _ = _episode_frames(2.0 if args.quick else 4.0)
     seconds = bench_variants(episode_frames, 2 if args.quick else 5)
+    bench_gil()
     bench_pipeline(frames)
     sys.stdout.flush()
     subprocess.run(
