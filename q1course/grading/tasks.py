@@ -19,6 +19,7 @@ LESSONS = {
     "03_p_control_analysis": "q1course.grading.lesson03",
     "04_closed_loop_sim": "q1course.grading.lesson04",
     "05_robustness_and_data": "q1course.grading.lesson05",
+    "06_roi_tracker": "q1course.grading.lesson06",
     "07_depth_and_point_clouds": "q1course.grading.lesson07",
     "08_engineering": "q1course.grading.lesson08",
 }
