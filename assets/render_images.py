@@ -35,17 +35,44 @@ def scenes(camera_xy):
         "far": ("ball 3.5 m ahead", _ahead(3.5), 1.0, {}),
         "left": ("ball 1.2 m away, 20 degrees left", _ahead(1.2, 20), 1.0, {}),
         "right": ("ball 1.2 m away, 20 degrees right", _ahead(1.2, -20), 1.0, {}),
-        "half_out": ("ball at the right edge, half out of frame", _ahead(1.0, -math.degrees(HALF_HFOV)), 1.0, {}),
+        "half_out": (
+            "ball at the right edge, half out of frame",
+            _ahead(1.0, -math.degrees(HALF_HFOV)),
+            1.0,
+            {},
+        ),
         "dim": ("ball 1 m ahead in dim light (35 %)", _ahead(1.0), 0.35, {}),
         "bright": ("ball 1 m ahead in bright light (180 %)", _ahead(1.0), 1.8, {}),
-        "second_red": ("ball and a smaller red block further away", _ahead(1.0, 8),
-                       1.0, {"red_block": (*_ahead(2.2, -12), 0.5)}),
-        "orange": ("ball beside an orange box", _ahead(1.2, 10), 1.0, {"orange_box": (*_ahead(1.0, -10), 0.3)}),
-        "magenta": ("ball beside a magenta box", _ahead(1.2, -10), 1.0, {"magenta_box": (*_ahead(1.0, 10), 0.3)}),
-        "occluded": ("ball half hidden behind a post", _ahead(1.2), 1.0,
-                     {"occluder": (*_ahead(0.6, math.degrees(math.atan2(0.06, 0.6))), 0.0)}),
-        "no_ball": ("no ball in view (it is behind the robot)", _ahead(1.0, 180), 1.0,
-                    {"orange_box": (*_ahead(1.3, 12), 0.3)}),
+        "second_red": (
+            "ball and a smaller red block further away",
+            _ahead(1.0, 8),
+            1.0,
+            {"red_block": (*_ahead(2.2, -12), 0.5)},
+        ),
+        "orange": (
+            "ball beside an orange box",
+            _ahead(1.2, 10),
+            1.0,
+            {"orange_box": (*_ahead(1.0, -10), 0.3)},
+        ),
+        "magenta": (
+            "ball beside a magenta box",
+            _ahead(1.2, -10),
+            1.0,
+            {"magenta_box": (*_ahead(1.0, 10), 0.3)},
+        ),
+        "occluded": (
+            "ball half hidden behind a post",
+            _ahead(1.2),
+            1.0,
+            {"occluder": (*_ahead(0.6, math.degrees(math.atan2(0.06, 0.6))), 0.0)},
+        ),
+        "no_ball": (
+            "no ball in view (it is behind the robot)",
+            _ahead(1.0, 180),
+            1.0,
+            {"orange_box": (*_ahead(1.3, 12), 0.3)},
+        ),
     }
 
 

@@ -22,13 +22,18 @@ def main(argv=None):
     episodes, rounds = (3, 2) if args.quick else (6, 3)
     start = time.perf_counter()
     frames = list(data.frames(24, seed=11, splits="train"))
-    _, history = learned.data_loop(frames, rounds=rounds, episodes=episodes, seed=0,
-                                   duration=8.0, camera_hz=10.0, max_added=60)
-    print(f"{episodes} episodes of 8 s at 10 Hz to measure (the same worlds every round), "
-          f"{episodes} in fresh worlds to learn from; up to 60 failure frames added per round")
+    _, history = learned.data_loop(
+        frames, rounds=rounds, episodes=episodes, seed=0, duration=8.0, camera_hz=10.0, max_added=60
+    )
+    print(
+        f"{episodes} episodes of 8 s at 10 Hz to measure (the same worlds every round), "
+        f"{episodes} in fresh worlds to learn from; up to 60 failure frames added per round"
+    )
     for r in history:
-        print(f"  round {r.round}: {r.failures:4d} of {r.frames} frames wrong "
-              f"({100 * r.failure_rate:5.1f} %), trained on {r.training_frames} frames")
+        print(
+            f"  round {r.round}: {r.failures:4d} of {r.frames} frames wrong "
+            f"({100 * r.failure_rate:5.1f} %), trained on {r.training_frames} frames"
+        )
     print(f"total {time.perf_counter() - start:.0f} s")
 
 

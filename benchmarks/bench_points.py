@@ -47,9 +47,17 @@ def _stages(world, voxel):
         if len(ball) >= 4:
             points.fit_sphere(ball, sim.BALL_RADIUS)
     t7 = clock()
-    return {"colour render": t1 - t0, "depth render": t2 - t1, "mask + backproject": t3 - t2,
-            "voxel down-sample": t4 - t3, "floor (RANSAC)": t5 - t4, "DBSCAN": t6 - t5,
-            "pick + sphere fit": t7 - t6, "points": len(cloud), "after voxel": len(small)}
+    return {
+        "colour render": t1 - t0,
+        "depth render": t2 - t1,
+        "mask + backproject": t3 - t2,
+        "voxel down-sample": t4 - t3,
+        "floor (RANSAC)": t5 - t4,
+        "DBSCAN": t6 - t5,
+        "pick + sphere fit": t7 - t6,
+        "points": len(cloud),
+        "after voxel": len(small),
+    }
 
 
 def costs(frames):
@@ -67,8 +75,10 @@ def costs(frames):
             total = 1000 * statistics.median(sum(s[k] for k in keys) for s in samples)
             n = statistics.median(s["points"] for s in samples)
             m = statistics.median(s["after voxel"] for s in samples)
-            print(f"  {width}x{height}, voxel {100 * voxel:.0f} cm ({n:.0f} points -> {m:.0f}): "
-                  + ", ".join(f"{k} {v:.1f}" for k, v in median.items()))
+            print(
+                f"  {width}x{height}, voxel {100 * voxel:.0f} cm ({n:.0f} points -> {m:.0f}): "
+                + ", ".join(f"{k} {v:.1f}" for k, v in median.items())
+            )
             verdict = "fits" if total < FRAME_MS else "does not fit"
             print(f"    whole pipeline {total:.1f} ms: {verdict} a 30 Hz frame ({FRAME_MS:.1f} ms)")
 

@@ -50,14 +50,19 @@ def main(argv=None):
     seconds = 2.0 if args.quick else 6.0
     work = Path(tempfile.mkdtemp(prefix="bench_rosbag_"))
     try:
-        bags = {"raw bgr8": (work / "raw", {}), "jpeg": (work / "jpeg", {"compressed": True}),
-                "sqlite3 raw": (work / "sqlite", {"storage": "sqlite3"})}
+        bags = {
+            "raw bgr8": (work / "raw", {}),
+            "jpeg": (work / "jpeg", {"compressed": True}),
+            "sqlite3 raw": (work / "sqlite", {"storage": "sqlite3"}),
+        }
         _, bare = _episode(seconds)
         episode, recorded = _episode(seconds, bags.values())
         frames = episode.frames
         print(f"episode: {frames} frames at 640x480 ({seconds:g} simulated s)")
-        print(f"  loop alone {bare:.2f} s wall, writing the three bags {recorded:.2f} s "
-              f"({recorded / bare:.1f}x)")
+        print(
+            f"  loop alone {bare:.2f} s wall, writing the three bags {recorded:.2f} s "
+            f"({recorded / bare:.1f}x)"
+        )
         images = [image for _, _, image in rosbag.read_images(work / "raw")]
         start = time.perf_counter()
         for image in images:
@@ -67,11 +72,13 @@ def main(argv=None):
         for name, (path, _) in bags.items():
             result = bag_detections.detect_bag(path)
             size = _size_mb(path)
-            print(f"{name:12s} bag {size:7.1f} MB ({1000 * size / frames:6.1f} kB/frame, "
-                  f"{size / seconds:5.1f} MB per simulated s); detect-bag "
-                  f"{result.frames / result.seconds:5.0f} images/s "
-                  f"({result.frames / result.seconds / alone:.2f}x the detector alone), "
-                  f"found {result.found}/{result.frames}")
+            print(
+                f"{name:12s} bag {size:7.1f} MB ({1000 * size / frames:6.1f} kB/frame, "
+                f"{size / seconds:5.1f} MB per simulated s); detect-bag "
+                f"{result.frames / result.seconds:5.0f} images/s "
+                f"({result.frames / result.seconds / alone:.2f}x the detector alone), "
+                f"found {result.found}/{result.frames}"
+            )
     finally:
         shutil.rmtree(work)
 

@@ -39,13 +39,18 @@ def _load_cost(repeats):
 
 
 def _episode_seconds(safety, duration):
-    small = params.load().replace("simple_controller", kp=0.02, image_width=320,
-                                  image_center_x=160.0, center_tolerance=15.0)
+    small = params.load().replace(
+        "simple_controller", kp=0.02, image_width=320, image_center_x=160.0, center_tolerance=15.0
+    )
     with sim.World(seed=3, width=320, height=240) as world:
         world.render()
         start = time.perf_counter()
-        loop.follow(world, controller=small.controller(), duration=duration,
-                    safety=small.safety() if safety else None)
+        loop.follow(
+            world,
+            controller=small.controller(),
+            duration=duration,
+            safety=small.safety() if safety else None,
+        )
         return time.perf_counter() - start
 
 
@@ -55,16 +60,20 @@ def main():
     args = parser.parse_args()
     repeats, duration = (1, 2.0) if args.quick else (3, 6.0)
     step = _step_cost(20_000)
-    print(f"SafetyLayer.step: {1e6 * step:.1f} µs per call "
-          f"({100 * step / (1 / 30):.3f} % of a 30 Hz frame)")
+    print(
+        f"SafetyLayer.step: {1e6 * step:.1f} µs per call "
+        f"({100 * step / (1 / 30):.3f} % of a 30 Hz frame)"
+    )
     print(f"params.load (shipped file): {1e3 * _load_cost(20):.2f} ms")
     times = {True: [], False: []}
     for _ in range(repeats):  # alternate, so load on the machine hits both alike
         for safety in (False, True):
             times[safety].append(_episode_seconds(safety, duration))
     bare, safe = min(times[False]), min(times[True])
-    print(f"follow {duration:g} s at 320x240: {bare:.2f} s without the layer, {safe:.2f} s with it "
-          f"(ratio {safe / bare:.3f})")
+    print(
+        f"follow {duration:g} s at 320x240: {bare:.2f} s without the layer, {safe:.2f} s with it "
+        f"(ratio {safe / bare:.3f})"
+    )
 
 
 if __name__ == "__main__":

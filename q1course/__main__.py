@@ -9,11 +9,20 @@ import sys
 COMMANDS = {
     "doctor": ("q1course.doctor", "check that this machine can run the course"),
     "follow": ("q1course.replay", "run one closed-loop episode, write its video and plot"),
-    "exercises": ("q1course.exercises", "generate exercises/ from solutions/ (or --check they are fresh)"),
+    "exercises": (
+        "q1course.exercises",
+        "generate exercises/ from solutions/ (or --check they are fresh)",
+    ),
     "data": ("q1course.data", "render a labelled data set (COCO) or rebuild the learned detector"),
     "grade": ("q1course.grading", "grade a folder of student submissions into a gradebook"),
-    "detect-bag": ("q1course.bag_detections", "run the detector over a ROS 2 bag's images into a CSV and a bag"),
-    "ros2-package": ("q1course.ros2_package", "write the article's ROS 2 package q1_color_follower"),
+    "detect-bag": (
+        "q1course.bag_detections",
+        "run the detector over a ROS 2 bag's images into a CSV and a bag",
+    ),
+    "ros2-package": (
+        "q1course.ros2_package",
+        "write the article's ROS 2 package q1_color_follower",
+    ),
 }
 
 

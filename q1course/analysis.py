@@ -43,7 +43,9 @@ def _order(pade_order):
 
 
 def _gain(kp, fx):
-    return real_number("kp", kp, minimum=0, strict=True) * real_number("fx", fx, minimum=0, strict=True)
+    return real_number("kp", kp, minimum=0, strict=True) * real_number(
+        "fx", fx, minimum=0, strict=True
+    )
 
 
 def heading_loop(kp, fx, delay=0.0, pade_order=3):
@@ -188,7 +190,7 @@ def _critical_gains(loop, num, den):
     w180 = np.atleast_1d(np.asarray(w180, dtype=float))
     dt = loop.dt if ct.isdtime(loop, strict=True) else 0
     if dt:
-        w180 = w180[w180 < math.pi / dt * (1 - 1e-9)]   # z = -1 is handled below, once
+        w180 = w180[w180 < math.pi / dt * (1 - 1e-9)]  # z = -1 is handled below, once
         points = np.exp(1j * w180 * dt)
     else:
         points = 1j * w180
@@ -223,9 +225,13 @@ def margins_of(loop):
     So ``gain_margin > 1`` exactly when the closed loop ``loop / (1 + loop)`` is stable.
     """
     if not isinstance(loop, ct.LTI) or isinstance(loop, ct.FrequencyResponseData):
-        raise TypeError(f"loop must be a control.TransferFunction or StateSpace system, got {type(loop).__name__}")
+        raise TypeError(
+            f"loop must be a control.TransferFunction or StateSpace system, got {type(loop).__name__}"
+        )
     if not loop.issiso():
-        raise ValueError(f"loop must be SISO, got {loop.ninputs} inputs and {loop.noutputs} outputs")
+        raise ValueError(
+            f"loop must be SISO, got {loop.ninputs} inputs and {loop.noutputs} outputs"
+        )
     tf = loop if isinstance(loop, ct.TransferFunction) else ct.tf(loop)
     num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
     den = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
@@ -257,8 +263,13 @@ def margins_of(loop):
                 gm, wpc = k, w
                 break
     delay_margin = math.radians(pm) / wgc if wgc > 0 and math.isfinite(wgc) else math.inf
-    return Margins(gain_margin=gm, phase_margin_deg=pm, crossover_rad_s=wgc,
-                   phase_crossover_rad_s=wpc, delay_margin_s=delay_margin)
+    return Margins(
+        gain_margin=gm,
+        phase_margin_deg=pm,
+        crossover_rad_s=wgc,
+        phase_crossover_rad_s=wpc,
+        delay_margin_s=delay_margin,
+    )
 
 
 def margins(kp, fx, delay=0.0, pade_order=3):
@@ -320,19 +331,23 @@ def recommended_kp(fx, delay, min_phase_margin_deg=60.0, camera_hz=None, pade_or
     delay = real_number("delay", delay, minimum=0)
     pm_min = real_number("min_phase_margin_deg", min_phase_margin_deg, minimum=0, strict=True)
     if pm_min >= 90:
-        raise ValueError(f"min_phase_margin_deg must be < 90 (the integrator alone has 90), got {pm_min!r}")
+        raise ValueError(
+            f"min_phase_margin_deg must be < 90 (the integrator alone has 90), got {pm_min!r}"
+        )
     if camera_hz is None:
         if delay == 0:
             return math.inf
 
         def loop(gain):
             return heading_loop(gain / fx, fx, delay, pade_order)
+
         upper = math.pi / (2 * delay)  # phase margin is 0 here
     else:
         hz = real_number("camera_hz", camera_hz, minimum=0, strict=True)
 
         def loop(gain):
             return sampled_heading_loop(gain / fx, fx, hz, delay * hz)
+
         # Phase margin is 0 at the stability limit. (Not K * Ts = 2: a fraction of a frame of
         # delay below one half is stable beyond it, e.g. 0.3 frames up to K * Ts = 1 / 0.3.)
         upper = margins_of(loop(1.0)).gain_margin
@@ -378,8 +393,17 @@ class HeadingRun:
     reached: bool
 
 
-def simulate_heading(controller, bearing0, distance0=math.inf, camera=Q1_CAMERA, camera_hz=30.0,
-                     delay=0.0, duration=3.0, stop_distance=0.0, ball_radius=0.04):
+def simulate_heading(
+    controller,
+    bearing0,
+    distance0=math.inf,
+    camera=Q1_CAMERA,
+    camera_hz=30.0,
+    delay=0.0,
+    duration=3.0,
+    stop_distance=0.0,
+    ball_radius=0.04,
+):
     """Run a controller against an ideal camera and a unicycle robot (numpy only, no MuJoCo).
 
     The robot starts at rest at the origin; the target sits at ``bearing0`` and ``distance0``.

@@ -43,8 +43,14 @@ def _camera_intrinsics(bag, image_topic, width, height):
         for _, info in read_messages(bag, info_topic, ("sensor_msgs/msg/CameraInfo",)):
             k = np.asarray(info.k, dtype=float)
             if k[0] > 0 and (int(info.width), int(info.height)) == (width, height):
-                return Intrinsics(fx=float(k[0]), fy=float(k[4]), cx=float(k[2]),
-                                  cy=float(k[5]), width=width, height=height)
+                return Intrinsics(
+                    fx=float(k[0]),
+                    fy=float(k[4]),
+                    cx=float(k[2]),
+                    cy=float(k[5]),
+                    width=width,
+                    height=height,
+                )
             return None
     except BagError:
         return None
@@ -83,7 +89,7 @@ class BagDetections:
 def _outputs(bag, out):
     bag = Path(bag)
     if out is None:
-        stem = bag.name[:-len(bag.suffix)] if bag.is_file() and bag.suffix else bag.name
+        stem = bag.name[: -len(bag.suffix)] if bag.is_file() and bag.suffix else bag.name
         out = bag.parent / f"{stem}_detections.csv"
     out = Path(out)
     if out.suffix.lower() != ".csv":
@@ -92,8 +98,9 @@ def _outputs(bag, out):
         raise FileNotFoundError(f"out's folder {str(out.parent)!r} does not exist")
     new_bag = out.with_suffix("")
     if new_bag.exists():
-        raise FileExistsError(f"the output bag {str(new_bag)!r} already exists: remove it or "
-                              f"choose another out")
+        raise FileExistsError(
+            f"the output bag {str(new_bag)!r} already exists: remove it or choose another out"
+        )
     return out, new_bag
 
 
@@ -103,15 +110,15 @@ def _checked_target(target):
     try:
         x, y = float(target.x), float(target.y)
     except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"detector must return a Target (.x, .y in pixels) or None, "
-                        f"got {target!r}") from None
+        raise TypeError(
+            f"detector must return a Target (.x, .y in pixels) or None, got {target!r}"
+        ) from None
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"detector returned non-finite pixels ({x}, {y}); return None instead")
     return target
 
 
-def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target,
-               controller=None):
+def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target, controller=None):
     """Run a detector and a controller over every image of a ROS 2 bag; write a CSV and a bag.
 
     Parameters
@@ -151,12 +158,18 @@ def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target,
             for stamp, log_ns, image in read_images(bag, topic):
                 if writer is None:
                     height, width = image.shape[:2]
-                    intrinsics = (_camera_intrinsics(bag, topic, width, height)
-                                  or Q1_CAMERA.scaled(width, height))
+                    intrinsics = _camera_intrinsics(bag, topic, width, height) or Q1_CAMERA.scaled(
+                        width, height
+                    )
                     if controller is None:
                         controller = article_controller(intrinsics)
-                    writer = _BagWriter(new_bag, {"/target_position": TOPICS["/target_position"],
-                                                  "/cmd_vel": TOPICS["/cmd_vel"]})
+                    writer = _BagWriter(
+                        new_bag,
+                        {
+                            "/target_position": TOPICS["/target_position"],
+                            "/cmd_vel": TOPICS["/cmd_vel"],
+                        },
+                    )
                 target = _checked_target(detector(image))
                 command = controller(target)
                 v, w = float(command.linear_x), float(command.angular_z)
@@ -165,8 +178,16 @@ def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target,
                 else:
                     found += 1
                     area = float(getattr(target, "area", math.nan))
-                    table.writerow((stamp, repr(float(target.x)), repr(float(target.y)),
-                                    "" if math.isnan(area) else repr(area), repr(v), repr(w)))
+                    table.writerow(
+                        (
+                            stamp,
+                            repr(float(target.x)),
+                            repr(float(target.y)),
+                            "" if math.isnan(area) else repr(area),
+                            repr(v),
+                            repr(w),
+                        )
+                    )
                     writer.write("/target_position", log_ns, _point(stamp, target.x, target.y))
                 writer.write("/cmd_vel", log_ns, _twist(v, w))
                 frames += 1
@@ -178,8 +199,15 @@ def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target,
             writer.abort()
         out.unlink(missing_ok=True)
         raise
-    return BagDetections(csv=out, bag=new_bag, topic=topic, frames=frames, found=found,
-                         intrinsics=intrinsics, seconds=time.perf_counter() - start)
+    return BagDetections(
+        csv=out,
+        bag=new_bag,
+        topic=topic,
+        frames=frames,
+        found=found,
+        intrinsics=intrinsics,
+        seconds=time.perf_counter() - start,
+    )
 
 
 # --- command line ------------------------------------------------------------------------------
@@ -188,13 +216,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         prog="q1course detect-bag",
         description="Run the article's colour detector and P controller over the images of a "
-                    "ROS 2 bag (sqlite3 or MCAP; Image bgr8/rgb8 or CompressedImage jpeg/png); "
-                    "write the targets and commands as a CSV and as a new MCAP bag.")
+        "ROS 2 bag (sqlite3 or MCAP; Image bgr8/rgb8 or CompressedImage jpeg/png); "
+        "write the targets and commands as a CSV and as a new MCAP bag.",
+    )
     parser.add_argument("bag", help="rosbag2 folder, or its .db3 / .mcap file")
     parser.add_argument("--topic", default=IMAGE_TOPIC, help=f"image topic (default {IMAGE_TOPIC})")
-    parser.add_argument("--out", default=None,
-                        help="CSV to write; the new bag is the same path without .csv "
-                             "(default BAG_detections.csv next to the bag)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="CSV to write; the new bag is the same path without .csv "
+        "(default BAG_detections.csv next to the bag)",
+    )
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
     except SystemExit as exit_:

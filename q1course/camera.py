@@ -135,20 +135,26 @@ def pixel_of_bearing(angle, intrinsics=Q1_CAMERA):
 # Frames follow ROS (REP 103 / 105): the camera's *optical* frame has x right, y down, z forward
 # (what a pinhole's pixel geometry gives); camera_link and base_link have x forward, y left, z up.
 
+
 def _check_depth(depth, intrinsics):
     if not isinstance(depth, np.ndarray) or depth.dtype.kind != "f":
-        raise TypeError(f"depth must be a float numpy array (H, W) of metres, got "
-                        f"{type(depth).__name__} {getattr(depth, 'dtype', '')}")
+        raise TypeError(
+            f"depth must be a float numpy array (H, W) of metres, got "
+            f"{type(depth).__name__} {getattr(depth, 'dtype', '')}"
+        )
     expected = (intrinsics.height, intrinsics.width)
     if depth.shape != expected:
-        raise ValueError(f"depth must have the intrinsics' shape (height, width) = {expected}, "
-                         f"got {depth.shape}")
+        raise ValueError(
+            f"depth must have the intrinsics' shape (height, width) = {expected}, got {depth.shape}"
+        )
 
 
 def _check_pixel_mask(mask, shape):
     if not isinstance(mask, np.ndarray) or mask.dtype.kind not in "bui":
-        raise TypeError(f"mask must be a bool or uint8 numpy array (H, W) (non-zero: keep), "
-                        f"got {type(mask).__name__}")
+        raise TypeError(
+            f"mask must be a bool or uint8 numpy array (H, W) (non-zero: keep), "
+            f"got {type(mask).__name__}"
+        )
     if mask.shape != shape:
         raise ValueError(f"mask must have the depth image's shape {shape}, got {mask.shape}")
     return mask.astype(bool, copy=False)
@@ -185,8 +191,9 @@ def backproject(depth, intrinsics, mask=None):
         keep &= _check_pixel_mask(mask, depth.shape)
     rows, cols = np.nonzero(keep)
     z = depth[rows, cols].astype(np.float64)
-    return np.column_stack(((cols - intrinsics.cx) * z / intrinsics.fx,
-                            (rows - intrinsics.cy) * z / intrinsics.fy, z))
+    return np.column_stack(
+        ((cols - intrinsics.cx) * z / intrinsics.fx, (rows - intrinsics.cy) * z / intrinsics.fy, z)
+    )
 
 
 def _as_points(points, name="points"):
@@ -214,8 +221,13 @@ def project(points, intrinsics):
     p = _as_points(points)
     if np.any(p[..., 2] <= 0):
         raise ValueError("points must lie in front of the camera (z > 0 in the optical frame)")
-    return np.stack((intrinsics.cx + intrinsics.fx * p[..., 0] / p[..., 2],
-                     intrinsics.cy + intrinsics.fy * p[..., 1] / p[..., 2]), axis=-1)
+    return np.stack(
+        (
+            intrinsics.cx + intrinsics.fx * p[..., 0] / p[..., 2],
+            intrinsics.cy + intrinsics.fy * p[..., 1] / p[..., 2],
+        ),
+        axis=-1,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,8 +251,11 @@ class Transform:
     def __post_init__(self):
         rotation = _as_floats(self.rotation, "rotation", "a 3x3 matrix")
         translation = _as_floats(self.translation, "translation", "metres")
-        if (rotation.shape != (3, 3) or np.linalg.det(rotation) < 0
-                or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9)):
+        if (
+            rotation.shape != (3, 3)
+            or np.linalg.det(rotation) < 0
+            or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9)
+        ):
             raise ValueError(f"rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
         if translation.shape != (3,):
             raise ValueError(f"translation must have shape (3,) in metres, got {translation.shape}")
@@ -265,16 +280,20 @@ class Transform:
     def __matmul__(self, other):
         if not isinstance(other, Transform):
             return NotImplemented
-        return Transform(self.rotation @ other.rotation,
-                         self.rotation @ other.translation + self.translation)
+        return Transform(
+            self.rotation @ other.rotation, self.rotation @ other.translation + self.translation
+        )
 
     def __repr__(self):
-        return (f"Transform(rotation={np.round(self.rotation, 6).tolist()}, "
-                f"translation={np.round(self.translation, 6).tolist()})")
+        return (
+            f"Transform(rotation={np.round(self.rotation, 6).tolist()}, "
+            f"translation={np.round(self.translation, 6).tolist()})"
+        )
 
 
-LINK_FROM_OPTICAL = Transform(np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]),
-                              np.zeros(3))
+LINK_FROM_OPTICAL = Transform(
+    np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]), np.zeros(3)
+)
 """``camera_link <- optical frame``: optical z (forward) is link x, optical x (right) is -y."""
 
 Q1_BASE_FROM_LINK = Transform(np.eye(3), np.array([0.085, 0.0, 0.035]))

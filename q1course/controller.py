@@ -212,8 +212,9 @@ class StopAtDistance:
     def __init__(self, steering=None, stop_distance=0.25):
         self.steering = PController() if steering is None else steering
         if not callable(self.steering):
-            raise TypeError(f"steering must be a controller (Target | None -> Twist), "
-                            f"got {steering!r}")
+            raise TypeError(
+                f"steering must be a controller (Target | None -> Twist), got {steering!r}"
+            )
         self.stop_distance = real_number("stop_distance", stop_distance, minimum=0, strict=True)
 
     @property
@@ -234,8 +235,9 @@ class StopAtDistance:
         try:
             distance = float(target.distance)
         except (AttributeError, TypeError, ValueError):
-            raise TypeError(f"target must have a distance in metres (a 3-D target), "
-                            f"got {target!r}") from None
+            raise TypeError(
+                f"target must have a distance in metres (a 3-D target), got {target!r}"
+            ) from None
         if distance <= self.stop_distance:
             return Twist(0.0, command.angular_z)
         return command

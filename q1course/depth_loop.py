@@ -73,8 +73,13 @@ class DepthDetector:
             return None
         u, v = camera.project(ball.camera_xyz, lens)
         red = vision.clean_mask(vision.hsv_mask(bgr))
-        return Target3D(x=float(u), y=float(v), area=float(np.count_nonzero(red)),
-                        distance=ball.distance, base_xyz=tuple(float(c) for c in ball.base_xyz))
+        return Target3D(
+            x=float(u),
+            y=float(v),
+            area=float(np.count_nonzero(red)),
+            distance=ball.distance,
+            base_xyz=tuple(float(c) for c in ball.base_xyz),
+        )
 
 
 def blob_stop_area(intrinsics, stop_distance, radius=sim.BALL_RADIUS):
@@ -87,8 +92,17 @@ def blob_stop_area(intrinsics, stop_distance, radius=sim.BALL_RADIUS):
     return math.pi * (intrinsics.fx * radius / (stop_distance - LENS_AHEAD)) ** 2
 
 
-def compare_stops(scenarios=("static", "moving", "distractor"), seeds=range(5), stop_distance=0.25,
-                  width=320, height=240, duration=12.0, camera_hz=30.0, noise=0.0, lighting=1.0):
+def compare_stops(
+    scenarios=("static", "moving", "distractor"),
+    seeds=range(5),
+    stop_distance=0.25,
+    width=320,
+    height=240,
+    duration=12.0,
+    camera_hz=30.0,
+    noise=0.0,
+    lighting=1.0,
+):
     """Final distance error of the blob-area stop and the 3-D stop, one episode per start.
 
     Both use the article's steering for the camera (:func:`controller.article_controller`);
@@ -108,19 +122,36 @@ def compare_stops(scenarios=("static", "moving", "distractor"), seeds=range(5), 
             with sim.World(seed=seed, scenario=scenario, width=width, height=height) as world:
                 lens = world.intrinsics
                 runs = {
-                    "area": (None, article_controller(
-                        lens, stop_area=blob_stop_area(lens, stop_distance))),
-                    "3-D": (DepthDetector(world, noise=noise),
-                            StopAtDistance(article_controller(lens), stop_distance)),
+                    "area": (
+                        None,
+                        article_controller(lens, stop_area=blob_stop_area(lens, stop_distance)),
+                    ),
+                    "3-D": (
+                        DepthDetector(world, noise=noise),
+                        StopAtDistance(article_controller(lens), stop_distance),
+                    ),
                 }
                 for stop, (detector, controller) in runs.items():
                     world.reset()
                     world.set_lighting(lighting)
                     kwargs = {} if detector is None else {"detector": detector}
-                    episode = loop.follow(world, controller=controller, duration=duration,
-                                          camera_hz=camera_hz, **kwargs)
+                    episode = loop.follow(
+                        world,
+                        controller=controller,
+                        duration=duration,
+                        camera_hz=camera_hz,
+                        **kwargs,
+                    )
                     final = float(episode.distance[-1])
-                    rows.append({"scenario": scenario, "seed": int(seed), "stop": stop,
-                                 "noise": noise, "lighting": lighting,
-                                 "final_distance": final, "error": final - stop_distance})
+                    rows.append(
+                        {
+                            "scenario": scenario,
+                            "seed": int(seed),
+                            "stop": stop,
+                            "noise": noise,
+                            "lighting": lighting,
+                            "final_distance": final,
+                            "error": final - stop_distance,
+                        }
+                    )
     return rows

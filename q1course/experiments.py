@@ -20,7 +20,9 @@ from q1course.loop import follow
 
 
 # --- a heading step, and how fast it decays ---------------------------------------------------
-def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, distance=1.5, camera_hz=30.0):
+def step_response(
+    world, bearing, kp=None, latency_frames=0, duration=4.0, distance=1.5, camera_hz=30.0
+):
     """Turn in place towards a ball ``bearing`` radians off the camera axis: lesson 3's step response.
 
     Puts the robot at the origin facing +x and the ball at ``bearing`` (rad, positive left) and
@@ -53,8 +55,10 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     if not isinstance(world, sim.World):
         raise TypeError(f"world must be a q1course.sim.World, got {type(world).__name__}")
     if world.scenario == "moving":
-        raise ValueError("world must hold a resting ball (scenario 'static', 'behind' or 'distractor'), "
-                         "got scenario 'moving', whose ball follows its path")
+        raise ValueError(
+            "world must hold a resting ball (scenario 'static', 'behind' or 'distractor'), "
+            "got scenario 'moving', whose ball follows its path"
+        )
     bearing = real_number("bearing", bearing)
     distance = real_number("distance", distance, minimum=0, strict=True)
     overrides = {} if kp is None else {"kp": kp}
@@ -64,8 +68,13 @@ def step_response(world, bearing, kp=None, latency_frames=0, duration=4.0, dista
     world.place_ball(distance * math.cos(bearing), distance * math.sin(bearing))
     if world.scenario == "distractor":
         world.place_distractors()  # around the new pose, not where reset() put them
-    return follow(world, controller=controller, duration=duration, camera_hz=camera_hz,
-                  latency_frames=latency_frames)
+    return follow(
+        world,
+        controller=controller,
+        duration=duration,
+        camera_hz=camera_hz,
+        latency_frames=latency_frames,
+    )
 
 
 def decay_rate(time, signal, floor=1e-3, ceiling=math.inf):
@@ -93,7 +102,9 @@ def decay_rate(time, signal, floor=1e-3, ceiling=math.inf):
     """
     t, x = np.asarray(time, dtype=float), np.asarray(signal, dtype=float)
     if t.shape != x.shape or t.ndim != 1:
-        raise ValueError(f"time and signal must be 1-D arrays of the same length, got {t.shape} and {x.shape}")
+        raise ValueError(
+            f"time and signal must be 1-D arrays of the same length, got {t.shape} and {x.shape}"
+        )
     keep = np.isfinite(x)
     t, x = t[keep], x[keep]
     sign = np.sign(x)
@@ -130,7 +141,9 @@ def step_metrics(time, error):
     """
     t, e = np.asarray(time, dtype=float), np.asarray(error, dtype=float)
     if t.shape != e.shape or t.ndim != 1 or len(t) < 2:
-        raise ValueError(f"time and error must be 1-D arrays of the same length >= 2, got {t.shape} and {e.shape}")
+        raise ValueError(
+            f"time and error must be 1-D arrays of the same length >= 2, got {t.shape} and {e.shape}"
+        )
     keep = np.isfinite(e)
     t, e = t[keep], e[keep]
     if len(e) == 0 or e[0] == 0:
@@ -142,7 +155,9 @@ def step_metrics(time, error):
 
 
 # --- many seeded starts ---------------------------------------------------------------------
-def run_many(scenario, seeds, controller=None, width=320, height=240, duration=20.0, **follow_kwargs):
+def run_many(
+    scenario, seeds, controller=None, width=320, height=240, duration=20.0, **follow_kwargs
+):
     """One episode per seed of ``scenario``; returns the list of :class:`Episode`.
 
     Parameters
@@ -170,7 +185,9 @@ def run_many(scenario, seeds, controller=None, width=320, height=240, duration=2
     with sim.World(seed=seeds[0], scenario=scenario, width=width, height=height) as world:
         for seed in seeds:
             world.reset(seed)
-            episodes.append(follow(world, controller=controller, duration=duration, **follow_kwargs))
+            episodes.append(
+                follow(world, controller=controller, duration=duration, **follow_kwargs)
+            )
     return episodes
 
 
@@ -187,11 +204,14 @@ def success_row(episodes, label=""):
     if not episodes:
         raise ValueError("episodes must hold at least one Episode, got none")
     times = [e.time_to_reach for e in episodes if e.reached]
-    after = np.concatenate([e.distance[e.reach_index:] for e in episodes if e.reached] or [np.array([])])
+    after = np.concatenate(
+        [e.distance[e.reach_index :] for e in episodes if e.reached] or [np.array([])]
+    )
     frames = sum(e.frames for e in episodes)
     errors = np.abs(np.concatenate([e.pixel_error[~e.lost] for e in episodes]))
     return {
-        "label": label, "runs": len(episodes),
+        "label": label,
+        "runs": len(episodes),
         "reached_pct": 100.0 * len(times) / len(episodes),
         "median_time": float(np.median(times)) if times else math.nan,
         "max_time": float(np.max(times)) if times else math.nan,

@@ -43,8 +43,9 @@ class Silence:
 
     def __init__(self, controller, start, duration, camera_hz=30.0, what="no messages"):
         if not callable(controller):
-            raise TypeError(f"controller must be callable Target | None -> Twist, "
-                            f"got {controller!r}")
+            raise TypeError(
+                f"controller must be callable Target | None -> Twist, got {controller!r}"
+            )
         self.controller = controller
         self.start = real_number("start", start, minimum=0)
         self.duration = real_number("duration", duration, minimum=0, strict=True, allow_inf=True)
@@ -78,8 +79,9 @@ class Miswired:
 
     def __init__(self, controller, topic="/cmd_vel_raw"):
         if not callable(controller):
-            raise TypeError(f"controller must be callable Target | None -> Twist, "
-                            f"got {controller!r}")
+            raise TypeError(
+                f"controller must be callable Target | None -> Twist, got {controller!r}"
+            )
         self.controller, self.topic = controller, str(topic)
         self.image_width = getattr(controller, "image_width", None)
         self.published = 0
@@ -160,4 +162,3 @@ def break_model(world, what):
     world.reset()
     _log.info("model broken on purpose: %s", what)
     return world
-

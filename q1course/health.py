@@ -25,11 +25,15 @@ import numpy as np
 _log = logging.getLogger(__name__)
 _log.addHandler(logging.NullHandler())  # silent unless the application configures logging
 
-MOTOR = {"torque_constant": 0.1, "resistance": 2.0, "thermal_resistance": 20.0,
-         "heat_capacity": 10.0, "ambient": 25.0}
+MOTOR = {
+    "torque_constant": 0.1,
+    "resistance": 2.0,
+    "thermal_resistance": 20.0,
+    "heat_capacity": 10.0,
+    "ambient": 25.0,
+}
 """The thermal model's motor: N m per A (at the wheel, gearbox included), ohm, K/W, J/K, °C."""
-BATTERY = {"full": 8.4, "empty": 6.4, "capacity_ah": 2.0, "resistance": 0.15,
-           "board_current": 0.6}
+BATTERY = {"full": 8.4, "empty": 6.4, "capacity_ah": 2.0, "resistance": 0.15, "board_current": 0.6}
 """The battery: volts full and empty, amp-hours, internal ohms, and the compute board's amps."""
 
 
@@ -80,9 +84,11 @@ class HealthMonitor:
 
     def watch(self, detector):
         """``detector`` wrapped so that each call (each frame) first takes a health sample."""
+
         def watched(bgr):
             self.sample()
             return detector(bgr)
+
         return watched
 
     def sample(self):
@@ -93,7 +99,7 @@ class HealthMonitor:
         self._last = t
         torque = np.abs(data.actuator_force[self._motors])
         current = torque / MOTOR["torque_constant"]
-        heating = current ** 2 * MOTOR["resistance"]
+        heating = current**2 * MOTOR["resistance"]
         cooling = (self._temperature - MOTOR["ambient"]) / MOTOR["thermal_resistance"]
         self._temperature = self._temperature + dt * (heating - cooling) / MOTOR["heat_capacity"]
         speed = np.abs(data.qvel[self._dofs])
@@ -106,8 +112,13 @@ class HealthMonitor:
         up = data.xmat[self._body].reshape(3, 3)[2, 2]
         tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(up)))))
         effort = torque / self._limit
-        row = {"time": t, "effort": effort, "motor_temperature": self._temperature.copy(),
-               "battery_voltage": terminal, "tilt": tilt}
+        row = {
+            "time": t,
+            "effort": effort,
+            "motor_temperature": self._temperature.copy(),
+            "battery_voltage": terminal,
+            "tilt": tilt,
+        }
         self._rows.append(row)
         self._diagnose(row)
         return row
@@ -122,22 +133,27 @@ class HealthMonitor:
         elif self._saturated_since is None:
             self._saturated_since = row["time"]
         elif row["time"] - self._saturated_since >= 1.0:
-            _log.warning("motor at full effort for 1 s at t = %.2f s: stalled or pushing "
-                         "something", row["time"])
+            _log.warning(
+                "motor at full effort for 1 s at t = %.2f s: stalled or pushing something",
+                row["time"],
+            )
             self._saturated_since = math.inf  # once per stall
         if row["tilt"] > 20 and (len(self._rows) < 2 or self._rows[-2]["tilt"] <= 20):
-            _log.warning("tilt %.0f deg at t = %.2f s: the robot is tipping", row["tilt"],
-                         row["time"])
-        if row["battery_voltage"] < 7.0 and (len(self._rows) < 2 or
-                                             self._rows[-2]["battery_voltage"] >= 7.0):
+            _log.warning(
+                "tilt %.0f deg at t = %.2f s: the robot is tipping", row["tilt"], row["time"]
+            )
+        if row["battery_voltage"] < 7.0 and (
+            len(self._rows) < 2 or self._rows[-2]["battery_voltage"] >= 7.0
+        ):
             _log.warning("battery low: %.2f V", row["battery_voltage"])
 
     def log(self):
         """Every sample so far as a :class:`HealthLog`."""
         rows = self._rows
-        return HealthLog(time=np.array([r["time"] for r in rows]),
-                         effort=np.array([r["effort"] for r in rows]).reshape(-1, 2),
-                         motor_temperature=np.array([r["motor_temperature"] for r in rows]
-                                                    ).reshape(-1, 2),
-                         battery_voltage=np.array([r["battery_voltage"] for r in rows]),
-                         tilt=np.array([r["tilt"] for r in rows]))
+        return HealthLog(
+            time=np.array([r["time"] for r in rows]),
+            effort=np.array([r["effort"] for r in rows]).reshape(-1, 2),
+            motor_temperature=np.array([r["motor_temperature"] for r in rows]).reshape(-1, 2),
+            battery_voltage=np.array([r["battery_voltage"] for r in rows]),
+            tilt=np.array([r["tilt"] for r in rows]),
+        )

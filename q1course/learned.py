@@ -491,8 +491,18 @@ class _Recorder:
         return target
 
 
-def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0, max_added=40,
-              width=320, height=240, **training):
+def data_loop(
+    frames,
+    rounds=2,
+    episodes=4,
+    seed=0,
+    duration=6.0,
+    camera_hz=10.0,
+    max_added=40,
+    width=320,
+    height=240,
+    **training,
+):
     """The article's data loop at small scale: deploy, record the failures, retrain, repeat.
 
     Each round measures the current model in ``episodes`` closed-loop episodes (``loop.follow``
@@ -547,8 +557,14 @@ def data_loop(frames, rounds=2, episodes=4, seed=0, duration=6.0, camera_hz=10.0
             detector = LearnedDetector(model)
             # Measured in the same worlds every round, never trained on: rounds compare fairly.
             checks = [run(detector, 0, e) for e in range(episodes)]
-            history.append(LoopRound(round_, sum(r.frames for r in checks),
-                                     sum(len(r.failures) for r in checks), len(training_set)))
+            history.append(
+                LoopRound(
+                    round_,
+                    sum(r.frames for r in checks),
+                    sum(len(r.failures) for r in checks),
+                    len(training_set),
+                )
+            )
             if round_ == rounds:
                 break
             # Deployed in fresh worlds; what it gets wrong there joins the training set.

@@ -50,14 +50,14 @@ DEFAULT_PATH = ASSETS / "config" / "q1_follower.yaml"
 class Param(NamedTuple):
     """One declared parameter: ROS 2 type, default, allowed range (or choices) and unit."""
 
-    type: str               # "double", "integer", "string" or "integer_array" (ROS 2's names)
+    type: str  # "double", "integer", "string" or "integer_array" (ROS 2's names)
     default: object
     low: float = -math.inf  # allowed range: low < value (low_open) or low <= value, value <= high
     high: float = math.inf
     unit: str = ""
     low_open: bool = False
-    choices: tuple = ()     # strings: the allowed values
-    length: int = 0         # arrays: the number of items
+    choices: tuple = ()  # strings: the allowed values
+    length: int = 0  # arrays: the number of items
 
 
 def _hsv(default):
@@ -66,8 +66,10 @@ def _hsv(default):
 
 SPEC = {
     "color_detector": {
-        "lower1": _hsv(vision.RED[0].lower), "upper1": _hsv(vision.RED[0].upper),
-        "lower2": _hsv(vision.RED[1].lower), "upper2": _hsv(vision.RED[1].upper),
+        "lower1": _hsv(vision.RED[0].lower),
+        "upper1": _hsv(vision.RED[0].upper),
+        "lower2": _hsv(vision.RED[1].lower),
+        "upper2": _hsv(vision.RED[1].upper),
         "kernel_size": Param("integer", 5, 1, 31, "px (odd)"),
         "min_area": Param("double", 0.0, 0, 1e7, "px"),
     },
@@ -98,8 +100,7 @@ class ParameterError(ValueError):
     """A parameters file that cannot be used; ``key`` (``node.name``), ``value`` and ``line``."""
 
     def __init__(self, message, key=None, value=None, line=None, source=None):
-        where = (f"{source}, line {line}: " if line is not None else
-                 f"{source}: " if source else "")
+        where = f"{source}, line {line}: " if line is not None else f"{source}: " if source else ""
         super().__init__(where + message)
         self.key, self.value, self.line = key, value, line
 
@@ -116,8 +117,9 @@ def _check_value(node, name, value, param, line, source):
     key = f"{node}.{name}"
 
     def fail(problem):
-        raise ParameterError(f"{key} = {value!r} {problem}; allowed: {_allowed(param)}",
-                             key, value, line, source)
+        raise ParameterError(
+            f"{key} = {value!r} {problem}; allowed: {_allowed(param)}", key, value, line, source
+        )
 
     kind = param.type
     if kind == "string":
@@ -139,12 +141,18 @@ def _check_value(node, name, value, param, line, source):
         fail(f"is a {type(value).__name__}, not an integer")
     if kind == "double":
         if isinstance(value, int) and not isinstance(value, bool):
-            fail(f"is an integer, not a double (write {value}.0: ROS 2 rejects an integer for a "
-                 f"double parameter)")
+            fail(
+                f"is an integer, not a double (write {value}.0: ROS 2 rejects an integer for a "
+                f"double parameter)"
+            )
         if not isinstance(value, float):
             fail(f"is a {type(value).__name__}, not a double")
-    if math.isnan(value) or value > param.high or value < param.low or (
-            param.low_open and value == param.low):
+    if (
+        math.isnan(value)
+        or value > param.high
+        or value < param.low
+        or (param.low_open and value == param.low)
+    ):
         fail("is out of range")
     if name == "kernel_size" and value % 2 == 0:
         fail("is even: the open/close kernel needs an odd size")
@@ -174,43 +182,69 @@ def _validate(data, lines, source):
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ParameterError(f"the file must map node names to {{ros__parameters: ...}}, got a "
-                             f"{type(data).__name__}", source=source, line=1)
+        raise ParameterError(
+            f"the file must map node names to {{ros__parameters: ...}}, got a "
+            f"{type(data).__name__}",
+            source=source,
+            line=1,
+        )
     values = {node: {name: p.default for name, p in spec.items()} for node, spec in SPEC.items()}
     for node, section in data.items():
         if node not in SPEC:
-            raise ParameterError(f"unknown node {node!r}; known: {', '.join(SPEC)}", key=node,
-                                 line=lines.get((node, None)), source=source)
+            raise ParameterError(
+                f"unknown node {node!r}; known: {', '.join(SPEC)}",
+                key=node,
+                line=lines.get((node, None)),
+                source=source,
+            )
         if not isinstance(section, dict) or set(section) != {"ros__parameters"}:
-            raise ParameterError(f"{node} must hold exactly one key, ros__parameters, got "
-                                 f"{section!r}", key=node, line=lines.get((node, None)),
-                                 source=source)
+            raise ParameterError(
+                f"{node} must hold exactly one key, ros__parameters, got {section!r}",
+                key=node,
+                line=lines.get((node, None)),
+                source=source,
+            )
         given = section["ros__parameters"] or {}
         if not isinstance(given, dict):
-            raise ParameterError(f"{node}.ros__parameters must map names to values, got {given!r}",
-                                 key=node, line=lines.get((node, "ros__parameters")), source=source)
+            raise ParameterError(
+                f"{node}.ros__parameters must map names to values, got {given!r}",
+                key=node,
+                line=lines.get((node, "ros__parameters")),
+                source=source,
+            )
         for name, value in given.items():
             line = lines.get((node, "ros__parameters", name))
             if name not in SPEC[node]:
-                raise ParameterError(f"unknown parameter {node}.{name} (= {value!r}); {node} "
-                                     f"declares: {', '.join(SPEC[node])}",
-                                     f"{node}.{name}", value, line, source)
+                raise ParameterError(
+                    f"unknown parameter {node}.{name} (= {value!r}); {node} "
+                    f"declares: {', '.join(SPEC[node])}",
+                    f"{node}.{name}",
+                    value,
+                    line,
+                    source,
+                )
             values[node][name] = _check_value(node, name, value, SPEC[node][name], line, source)
     controller = values["simple_controller"]
     if controller["image_center_x"] > controller["image_width"]:
-        raise ParameterError(f"simple_controller.image_center_x = {controller['image_center_x']!r} "
-                             f"lies outside the image; allowed: [0, image_width = "
-                             f"{controller['image_width']}] px", "simple_controller.image_center_x",
-                             controller["image_center_x"],
-                             lines.get(("simple_controller", "ros__parameters", "image_center_x")),
-                             source)
+        raise ParameterError(
+            f"simple_controller.image_center_x = {controller['image_center_x']!r} "
+            f"lies outside the image; allowed: [0, image_width = "
+            f"{controller['image_width']}] px",
+            "simple_controller.image_center_x",
+            controller["image_center_x"],
+            lines.get(("simple_controller", "ros__parameters", "image_center_x")),
+            source,
+        )
     if controller["search_rate"] > controller["max_angular"]:
-        raise ParameterError(f"simple_controller.search_rate = {controller['search_rate']!r} is "
-                             f"above max_angular; allowed: (0, max_angular = "
-                             f"{controller['max_angular']:g}] rad/s",
-                             "simple_controller.search_rate", controller["search_rate"],
-                             lines.get(("simple_controller", "ros__parameters", "search_rate")),
-                             source)
+        raise ParameterError(
+            f"simple_controller.search_rate = {controller['search_rate']!r} is "
+            f"above max_angular; allowed: (0, max_angular = "
+            f"{controller['max_angular']:g}] rad/s",
+            "simple_controller.search_rate",
+            controller["search_rate"],
+            lines.get(("simple_controller", "ros__parameters", "search_rate")),
+            source,
+        )
     return values
 
 
@@ -234,14 +268,20 @@ class FollowerParams:
     def ranges(self):
         """The detector's two HSV ranges as ``vision.HSVRange`` pairs (like ``vision.RED``)."""
         p = self.color_detector
-        return (vision.HSVRange(tuple(p["lower1"]), tuple(p["upper1"])),
-                vision.HSVRange(tuple(p["lower2"]), tuple(p["upper2"])))
+        return (
+            vision.HSVRange(tuple(p["lower1"]), tuple(p["upper1"])),
+            vision.HSVRange(tuple(p["lower2"]), tuple(p["upper2"])),
+        )
 
     def detector(self):
         """``bgr -> Target | None``: :func:`vision.find_target` with these settings."""
         p = self.color_detector
-        return functools.partial(vision.find_target, ranges=self.ranges(),
-                                 kernel_size=p["kernel_size"], min_area=p["min_area"])
+        return functools.partial(
+            vision.find_target,
+            ranges=self.ranges(),
+            kernel_size=p["kernel_size"],
+            min_area=p["min_area"],
+        )
 
     def controller(self):
         """A :class:`~q1course.controller.PController` with these settings."""
@@ -262,8 +302,9 @@ class FollowerParams:
         if node not in SPEC:
             raise ParameterError(f"unknown node {node!r}; known: {', '.join(SPEC)}", key=node)
         data[node]["ros__parameters"].update(values)
-        return FollowerParams(**_validate(data, {}, f"{self.source} (replaced)"),
-                              source=f"{self.source} (replaced)")
+        return FollowerParams(
+            **_validate(data, {}, f"{self.source} (replaced)"), source=f"{self.source} (replaced)"
+        )
 
     def to_yaml(self):
         """The parameters as the text of a ROS 2 parameters file."""
@@ -279,8 +320,11 @@ def loads(text, source="<string>"):
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         problem = getattr(error, "problem", None) or str(error)
-        raise ParameterError(f"not valid YAML: {problem}", line=None if mark is None else
-                             mark.line + 1, source=source) from None
+        raise ParameterError(
+            f"not valid YAML: {problem}",
+            line=None if mark is None else mark.line + 1,
+            source=source,
+        ) from None
     return FollowerParams(**_validate(data, lines, source), source=source)
 
 
@@ -303,5 +347,6 @@ def load(path=DEFAULT_PATH):
 
 def defaults():
     """The code's defaults as :class:`FollowerParams` (what the shipped file must say too)."""
-    return FollowerParams(**{node: {name: p.default for name, p in spec.items()}
-                             for node, spec in SPEC.items()})
+    return FollowerParams(
+        **{node: {name: p.default for name, p in spec.items()} for node, spec in SPEC.items()}
+    )

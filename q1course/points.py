@@ -96,11 +96,15 @@ class Ball3D:
 
 def _check_points(points, name="points"):
     if not isinstance(points, np.ndarray) or points.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must be a numpy array (N, 3) of metres, got {type(points).__name__}")
+        raise TypeError(
+            f"{name} must be a numpy array (N, 3) of metres, got {type(points).__name__}"
+        )
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"{name} must have shape (N, 3), got {points.shape}")
     if not np.all(np.isfinite(points)):
-        raise ValueError(f"{name} must be finite (backproject drops invalid pixels), got NaN or inf")
+        raise ValueError(
+            f"{name} must be finite (backproject drops invalid pixels), got NaN or inf"
+        )
     return np.asarray(points, dtype=np.float64)
 
 
@@ -141,8 +145,9 @@ def downsample(points, voxel=0.02, red=None):
     if red is not None:
         red = np.asarray(red, dtype=bool)
         if red.shape != (len(cloud.points),):
-            raise ValueError(f"red must have one flag per point, shape ({len(cloud.points)},), "
-                             f"got {red.shape}")
+            raise ValueError(
+                f"red must have one flag per point, shape ({len(cloud.points)},), got {red.shape}"
+            )
         # Open3D averages colours per voxel: the red channel becomes the share of red points.
         colours = np.zeros((len(red), 3))
         colours[:, 0] = red
@@ -153,8 +158,15 @@ def downsample(points, voxel=0.02, red=None):
     return kept, share > 0.5
 
 
-def remove_floor(points, distance=0.01, iterations=50, seed=0,
-                 base_from_camera=camera.Q1_BASE_FROM_CAMERA, floor_z=-0.033, band=0.05):
+def remove_floor(
+    points,
+    distance=0.01,
+    iterations=50,
+    seed=0,
+    base_from_camera=camera.Q1_BASE_FROM_CAMERA,
+    floor_z=-0.033,
+    band=0.05,
+):
     """Find the floor with RANSAC (Open3D's ``segment_plane``) and mark its points.
 
     RANSAC fits planes through random triples of points and keeps the one most points lie
@@ -242,8 +254,17 @@ def cluster(points, eps=EPS, min_points=MIN_POINTS):
     return np.asarray(point_cloud(points).cluster_dbscan(eps=eps, min_points=min_points), dtype=int)
 
 
-def segment(depth, intrinsics, red_mask=None, voxel=0.02, eps=EPS, min_points=MIN_POINTS,
-            floor_distance=0.01, base_from_camera=camera.Q1_BASE_FROM_CAMERA, seed=0):
+def segment(
+    depth,
+    intrinsics,
+    red_mask=None,
+    voxel=0.02,
+    eps=EPS,
+    min_points=MIN_POINTS,
+    floor_distance=0.01,
+    base_from_camera=camera.Q1_BASE_FROM_CAMERA,
+    seed=0,
+):
     """Back-project, down-sample, remove the floor and cluster one depth frame.
 
     Parameters
@@ -277,7 +298,9 @@ def segment(depth, intrinsics, red_mask=None, voxel=0.02, eps=EPS, min_points=MI
         red = np.zeros(len(points), bool) if red is None else red
     else:
         points, red = downsample(points, voxel, red)
-    plane, floor = remove_floor(points, floor_distance, seed=seed, base_from_camera=base_from_camera)
+    plane, floor = remove_floor(
+        points, floor_distance, seed=seed, base_from_camera=base_from_camera
+    )
     labels = np.full(len(points), FLOOR)
     labels[~floor] = cluster(points[~floor], eps, min_points)
     return Segmentation(points=points, labels=labels, red=red, plane=plane)
@@ -286,8 +309,10 @@ def segment(depth, intrinsics, red_mask=None, voxel=0.02, eps=EPS, min_points=MI
 def _pixel_flags(mask, depth):
     """``mask`` at each pixel backproject keeps (same row-major order)."""
     if not isinstance(mask, np.ndarray) or mask.shape != depth.shape:
-        raise ValueError(f"red_mask must be an array of the depth image's shape {depth.shape}, "
-                         f"got {getattr(mask, 'shape', type(mask).__name__)}")
+        raise ValueError(
+            f"red_mask must be an array of the depth image's shape {depth.shape}, "
+            f"got {getattr(mask, 'shape', type(mask).__name__)}"
+        )
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(depth) & (depth > 0)
     return mask.astype(bool)[valid]
@@ -307,8 +332,9 @@ def pick_ball_cluster(labels, red):
     """
     labels, red = np.asarray(labels), np.asarray(red, dtype=bool)
     if labels.shape != red.shape or labels.ndim != 1:
-        raise ValueError(f"labels and red must be 1-D of the same length, got {labels.shape} "
-                         f"and {red.shape}")
+        raise ValueError(
+            f"labels and red must be 1-D of the same length, got {labels.shape} and {red.shape}"
+        )
     counted = labels[red & (labels >= 0)]
     if counted.size == 0:
         return None
@@ -366,8 +392,18 @@ def fit_sphere(points, radius=None):
     return centre, radius
 
 
-def find_ball_3d(bgr, depth, intrinsics, radius=0.04, base_from_camera=camera.Q1_BASE_FROM_CAMERA,
-                 voxel=0.02, eps=EPS, min_points=MIN_POINTS, ranges=vision.RED, seed=0):
+def find_ball_3d(
+    bgr,
+    depth,
+    intrinsics,
+    radius=0.04,
+    base_from_camera=camera.Q1_BASE_FROM_CAMERA,
+    voxel=0.02,
+    eps=EPS,
+    min_points=MIN_POINTS,
+    ranges=vision.RED,
+    seed=0,
+):
     """The red ball in metres: colour says which cluster, depth says where.
 
     The colour image's target mask (the article's red ranges, opened and closed 5x5) marks the
@@ -400,10 +436,20 @@ def find_ball_3d(bgr, depth, intrinsics, radius=0.04, base_from_camera=camera.Q1
     """
     mask = vision.clean_mask(vision.hsv_mask(bgr, ranges))
     if mask.shape != getattr(depth, "shape", None):
-        raise ValueError(f"bgr and depth must be pixel-aligned images of one size, got "
-                         f"{mask.shape} and {getattr(depth, 'shape', type(depth).__name__)}")
-    frame = segment(depth, intrinsics, mask, voxel, eps, min_points,
-                    base_from_camera=base_from_camera, seed=seed)
+        raise ValueError(
+            f"bgr and depth must be pixel-aligned images of one size, got "
+            f"{mask.shape} and {getattr(depth, 'shape', type(depth).__name__)}"
+        )
+    frame = segment(
+        depth,
+        intrinsics,
+        mask,
+        voxel,
+        eps,
+        min_points,
+        base_from_camera=base_from_camera,
+        seed=seed,
+    )
     label = pick_ball_cluster(frame.labels, frame.red)
     if label is None:
         return None

@@ -237,36 +237,87 @@ _arg_pixels = _argument(int, lambda v: 16 <= v <= 4096, "a whole number of pixel
 def _parser():
     parser = argparse.ArgumentParser(
         prog="q1course follow",
-        description="Run one episode of the closed loop (camera -> detector -> P controller -> wheels) in "
-                    "MuJoCo; write a video and a plot and print the summary.")
-    parser.add_argument("--scenario", choices=sim.SCENARIOS, default="static",
-                        help="where the ball is (default static)")
-    parser.add_argument("--seed", type=_arg_count, default=0, help="seed of the placement (default 0)")
-    parser.add_argument("--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)")
-    parser.add_argument("--out", default="run.mp4",
-                        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)")
-    parser.add_argument("--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)")
-    parser.add_argument("--height", type=_arg_pixels, default=480, help="camera image height in pixels (default 480)")
-    parser.add_argument("--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)")
-    parser.add_argument("--latency-frames", type=_arg_latency, default=0.0,
-                        help="command latency in frames, fractions allowed (default 0)")
-    parser.add_argument("--kp", type=_arg_positive, default=None,
-                        help="steering gain in rad/s per pixel "
-                             "(default the article's 0.01 at 640 px, scaled to --width)")
-    parser.add_argument("--stop-area", type=_arg_positive, default=None,
-                        help="stop driving when the blob is this many pixels (default never, like the article)")
-    parser.add_argument("--on-lost", choices=("search", "stop"), default=None,
-                        help="what to do without a target (default search)")
-    parser.add_argument("--params", default=None, metavar="FILE",
-                        help="a ROS 2 parameters file (like q1course/assets/config/"
-                             "q1_follower.yaml): detector, controller and safety layer from it; "
-                             "--kp, --stop-area and --on-lost override it")
-    parser.add_argument("--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)")
-    parser.add_argument("--no-video", action="store_true", help="skip the video (faster); still writes the plot")
-    parser.add_argument("--bag", default=None,
-                        help="also write the episode as a ROS 2 bag (MCAP) in this new folder")
-    parser.add_argument("--bag-jpeg", action="store_true",
-                        help="with --bag: camera images as CompressedImage (JPEG) instead of raw bgr8")
+        description="Run one episode of the closed loop (camera -> detector -> P controller -> "
+        "wheels) in MuJoCo; write a video and a plot and print the summary.",
+    )
+    parser.add_argument(
+        "--scenario",
+        choices=sim.SCENARIOS,
+        default="static",
+        help="where the ball is (default static)",
+    )
+    parser.add_argument(
+        "--seed", type=_arg_count, default=0, help="seed of the placement (default 0)"
+    )
+    parser.add_argument(
+        "--duration", type=_arg_positive, default=20.0, help="simulated seconds (default 20)"
+    )
+    parser.add_argument(
+        "--out",
+        default="run.mp4",
+        help="video file (.mp4); the plot goes next to it as .png (default run.mp4)",
+    )
+    parser.add_argument(
+        "--width", type=_arg_pixels, default=640, help="camera image width in pixels (default 640)"
+    )
+    parser.add_argument(
+        "--height",
+        type=_arg_pixels,
+        default=480,
+        help="camera image height in pixels (default 480)",
+    )
+    parser.add_argument(
+        "--camera-hz", type=_arg_positive, default=30.0, help="frames per second (default 30)"
+    )
+    parser.add_argument(
+        "--latency-frames",
+        type=_arg_latency,
+        default=0.0,
+        help="command latency in frames, fractions allowed (default 0)",
+    )
+    parser.add_argument(
+        "--kp",
+        type=_arg_positive,
+        default=None,
+        help="steering gain in rad/s per pixel "
+        "(default the article's 0.01 at 640 px, scaled to --width)",
+    )
+    parser.add_argument(
+        "--stop-area",
+        type=_arg_positive,
+        default=None,
+        help="stop driving when the blob is this many pixels (default never, like the article)",
+    )
+    parser.add_argument(
+        "--on-lost",
+        choices=("search", "stop"),
+        default=None,
+        help="what to do without a target (default search)",
+    )
+    parser.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="a ROS 2 parameters file (like q1course/assets/config/"
+        "q1_follower.yaml): detector, controller and safety layer from it; "
+        "--kp, --stop-area and --on-lost override it",
+    )
+    parser.add_argument(
+        "--fps", type=_arg_positive, default=15.0, help="video frames per second (default 15)"
+    )
+    parser.add_argument(
+        "--no-video", action="store_true", help="skip the video (faster); still writes the plot"
+    )
+    parser.add_argument(
+        "--bag",
+        default=None,
+        help="also write the episode as a ROS 2 bag (MCAP) in this new folder",
+    )
+    parser.add_argument(
+        "--bag-jpeg",
+        action="store_true",
+        help="with --bag: camera images as CompressedImage (JPEG) instead of raw bgr8",
+    )
     return parser
 
 
@@ -287,12 +338,17 @@ def _stages_from(args, parser):
     width = loaded.simple_controller["image_width"]
     if width != args.width:
         parser.print_usage(sys.stderr)
-        print(f"q1course follow: error: --params: simple_controller.image_width is {width} px but "
-              f"--width is {args.width}: give --width {width} or a file for this camera",
-              file=sys.stderr)
+        print(
+            f"q1course follow: error: --params: simple_controller.image_width is {width} px but "
+            f"--width is {args.width}: give --width {width} or a file for this camera",
+            file=sys.stderr,
+        )
         return None
-    return {"detector": loaded.detector(), "controller": loaded.controller(),
-            "safety": loaded.safety()}
+    return {
+        "detector": loaded.detector(),
+        "controller": loaded.controller(),
+        "safety": loaded.safety(),
+    }
 
 
 def main(argv=None):
@@ -330,25 +386,39 @@ def main(argv=None):
     if bag_path is not None and (bag_path.exists() or not bag_path.parent.is_dir()):
         parser.print_usage(sys.stderr)
         problem = "already exists" if bag_path.exists() else "has no parent folder"
-        print(f"q1course follow: error: --bag {args.bag!r} {problem} (it must be a new folder)",
-              file=sys.stderr)
+        print(
+            f"q1course follow: error: --bag {args.bag!r} {problem} (it must be a new folder)",
+            file=sys.stderr,
+        )
         return 2
-    with sim.World(seed=args.seed, scenario=args.scenario, width=args.width, height=args.height) as world:
+    with sim.World(
+        seed=args.seed, scenario=args.scenario, width=args.width, height=args.height
+    ) as world:
         overrides = {} if args.kp is None else {"kp": args.kp}
         controller = stages.pop("controller", None) or article_controller(
-            world.intrinsics, on_lost=args.on_lost or "search", stop_area=args.stop_area,
-            **overrides)
+            world.intrinsics,
+            on_lost=args.on_lost or "search",
+            stop_area=args.stop_area,
+            **overrides,
+        )
         bag = None
         if bag_path is not None:
             from q1course.rosbag import EpisodeBag
 
             bag = EpisodeBag(bag_path, world, compressed=args.bag_jpeg)
         with bag if bag is not None else contextlib.nullcontext():  # a failed run leaves no bag
-            episode = follow(world, controller=controller, duration=args.duration,
-                             camera_hz=args.camera_hz, latency_frames=args.latency_frames,
-                             record=not args.no_video, record_fps=min(args.fps, args.camera_hz),
-                             progress=True, on_frame=None if bag is None else bag.on_frame,
-                             **stages)
+            episode = follow(
+                world,
+                controller=controller,
+                duration=args.duration,
+                camera_hz=args.camera_hz,
+                latency_frames=args.latency_frames,
+                record=not args.no_video,
+                record_fps=min(args.fps, args.camera_hz),
+                progress=True,
+                on_frame=None if bag is None else bag.on_frame,
+                **stages,
+            )
             counts = bag.finish(episode) if bag is not None else {}
     print(episode.summary_text())
     if bag is not None:

@@ -108,8 +108,9 @@ def declared_parameters(node):
         return {name: p.default for name, p in _params.SPEC["color_detector"].items()}
     if node == "simple_controller":
         declared = {name: p.default for name, p in _params.SPEC["simple_controller"].items()}
-        declared.update({SAFETY_PREFIX + name: p.default
-                         for name, p in _params.SPEC["safety_layer"].items()})
+        declared.update(
+            {SAFETY_PREFIX + name: p.default for name, p in _params.SPEC["safety_layer"].items()}
+        )
         return declared
     raise ValueError(f"node must be 'color_detector' or 'simple_controller', got {node!r}")
 
@@ -127,7 +128,7 @@ def _validated(node, values):
     sections = {"color_detector": {}, "simple_controller": {}, "safety_layer": {}}
     for name, value in values.items():
         if name.startswith(SAFETY_PREFIX):
-            sections["safety_layer"][name[len(SAFETY_PREFIX):]] = _plain(value)
+            sections["safety_layer"][name[len(SAFETY_PREFIX) :]] = _plain(value)
         else:
             sections[node][name] = _plain(value)
     result = _params.defaults()
@@ -185,8 +186,12 @@ class ColorDetectorCore:
         elif not seen and self._seen is not False:
             logs.append(("info", "no target in the image"))
         if seen:
-            logs.append(("debug", (f"target ({target.x:.1f}, {target.y:.1f}) px, "
-                                   f"area {target.area:.0f} px")))
+            logs.append(
+                (
+                    "debug",
+                    (f"target ({target.x:.1f}, {target.y:.1f}) px, area {target.area:.0f} px"),
+                )
+            )
         self._seen = seen
         return (Detection(int(stamp_ns), target) if seen else None), logs
 
@@ -226,8 +231,10 @@ class SimpleControllerCore:
         ``--loop``, a restarted simulator) starts the controller and safety layer afresh,
         keeping a latched e-stop latched."""
         if self._last_now is not None and now < self._last_now:
-            text = (f"clock went back from {self._last_now:.3f} s to {now:.3f} s: controller "
-                    f"and safety layer restarted")
+            text = (
+                f"clock went back from {self._last_now:.3f} s to {now:.3f} s: controller "
+                f"and safety layer restarted"
+            )
             logs.append(("warn", text))
             stopped = self.safety.stopped
             self.safety.reset()
@@ -243,9 +250,13 @@ class SimpleControllerCore:
         if self.safety.stopped:
             logs.append(("debug", "e-stop latched: publishing zero"))
         elif command is not None and (safe.linear_x, safe.angular_z) != (
-                command.linear_x, command.angular_z):
-            text = (f"safety layer: {command.linear_x:.2f} m/s, {command.angular_z:+.2f} rad/s "
-                    f"-> {safe.linear_x:.2f}, {safe.angular_z:+.2f}")
+            command.linear_x,
+            command.angular_z,
+        ):
+            text = (
+                f"safety layer: {command.linear_x:.2f} m/s, {command.angular_z:+.2f} rad/s "
+                f"-> {safe.linear_x:.2f}, {safe.angular_z:+.2f}"
+            )
             logs.append(("debug", text))
         return safe
 
@@ -259,13 +270,21 @@ class SimpleControllerCore:
         logs = []
         self._tick(now, logs)
         if self._lost_logged:
-            logs.append(("info", f"target back after {now - self._last_target:.2f} s"
-                         if self._last_target is not None else "target found"))
+            logs.append(
+                (
+                    "info",
+                    f"target back after {now - self._last_target:.2f} s"
+                    if self._last_target is not None
+                    else "target found",
+                )
+            )
             self._lost_logged = False
         self._last_target = now
         command = self.controller(Target(x=float(x), y=float(y), area=math.nan))
-        text = (f"error {self.controller.last_error:+.1f} px -> linear.x "
-                f"{command.linear_x:.2f} m/s, angular.z {command.angular_z:+.3f} rad/s")
+        text = (
+            f"error {self.controller.last_error:+.1f} px -> linear.x "
+            f"{command.linear_x:.2f} m/s, angular.z {command.angular_z:+.3f} rad/s"
+        )
         logs.append(("debug", text))
         return self._publish(command, now, logs), logs
 
@@ -285,8 +304,10 @@ class SimpleControllerCore:
             return None, logs
         if not self._lost_logged and not self.safety.stopped:
             since = "yet" if self._last_target is None else f"for {lost_for:.2f} s"
-            text = (f"no target {since} (timeout {self.timeout:g} s): "
-                    f"on_lost = {self.controller.on_lost}")
+            text = (
+                f"no target {since} (timeout {self.timeout:g} s): "
+                f"on_lost = {self.controller.on_lost}"
+            )
             logs.append(("warn", text))
             self._lost_logged = True
         return self._publish(self.controller(None), now, logs), logs
@@ -313,5 +334,3 @@ class SimpleControllerCore:
             self._last_target = None
             self._lost_logged = False
         return self.safety.step(None, now), logs
-
-

@@ -33,8 +33,11 @@ TEMPLATE = ASSETS / "ros2" / PACKAGE
 
 
 def _template_files():
-    return sorted(p for p in TEMPLATE.rglob("*")
-                  if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc")
+    return sorted(
+        p
+        for p in TEMPLATE.rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"
+    )
 
 
 def write_package(workspace, params_file=None, *, overwrite=False):
@@ -63,8 +66,9 @@ def write_package(workspace, params_file=None, *, overwrite=False):
     """
     workspace = Path(workspace).expanduser()
     if not workspace.parent.is_dir():
-        raise FileNotFoundError(f"the workspace's parent folder {str(workspace.parent)!r} does "
-                                f"not exist")
+        raise FileNotFoundError(
+            f"the workspace's parent folder {str(workspace.parent)!r} does not exist"
+        )
     if workspace.exists() and not workspace.is_dir():
         raise NotADirectoryError(f"workspace {str(workspace)!r} is a file, not a folder")
     params_file = _params.DEFAULT_PATH if params_file is None else Path(params_file)
@@ -72,8 +76,9 @@ def write_package(workspace, params_file=None, *, overwrite=False):
     target = workspace / "src" / PACKAGE
     if target.exists():
         if not overwrite:
-            raise FileExistsError(f"{str(target)!r} already exists: remove it, or pass "
-                                  f"overwrite=True (--force)")
+            raise FileExistsError(
+                f"{str(target)!r} already exists: remove it, or pass overwrite=True (--force)"
+            )
         shutil.rmtree(target)
     for source in _template_files():
         destination = target / source.relative_to(TEMPLATE)
@@ -89,11 +94,14 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         prog="q1course ros2-package",
         description="Write the article's ROS 2 package q1_color_follower (ament_python: two "
-                    "nodes, launch file, parameters) into DIR/src/, ready for colcon build.")
+        "nodes, launch file, parameters) into DIR/src/, ready for colcon build.",
+    )
     parser.add_argument("workspace", metavar="DIR", help="colcon workspace, e.g. ~/q1_ws")
-    parser.add_argument("--params", default=None,
-                        help="ROS 2 parameters file to install "
-                             "(default lesson 8's q1_follower.yaml)")
+    parser.add_argument(
+        "--params",
+        default=None,
+        help="ROS 2 parameters file to install (default lesson 8's q1_follower.yaml)",
+    )
     parser.add_argument("--force", action="store_true", help="replace an existing package folder")
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
@@ -105,8 +113,10 @@ def main(argv=None):
         print(f"q1course ros2-package: error: {err}", file=sys.stderr)
         return 1
     print(f"wrote {target}")
-    print(f"next: cd {Path(args.workspace).expanduser()} && colcon build --packages-select "
-          f"{PACKAGE} && source install/setup.bash  (see {target / 'README.md'})")
+    print(
+        f"next: cd {Path(args.workspace).expanduser()} && colcon build --packages-select "
+        f"{PACKAGE} && source install/setup.bash  (see {target / 'README.md'})"
+    )
     return 0
 
 

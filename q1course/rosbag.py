@@ -112,15 +112,24 @@ _LINK_TO_OPTICAL = (0.5, -0.5, 0.5, -0.5)
 def _quat_multiply(a, b):
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 def _transform(ns, parent, child, xyz, q):
-    transform = _msg("geometry_msgs/msg/Transform", translation=_vector(*xyz),
-                     rotation=_quaternion(q))
-    return _msg("geometry_msgs/msg/TransformStamped", header=_header(ns, parent),
-                child_frame_id=child, transform=transform)
+    transform = _msg(
+        "geometry_msgs/msg/Transform", translation=_vector(*xyz), rotation=_quaternion(q)
+    )
+    return _msg(
+        "geometry_msgs/msg/TransformStamped",
+        header=_header(ns, parent),
+        child_frame_id=child,
+        transform=transform,
+    )
 
 
 def _twist(linear_x, angular_z):
@@ -134,15 +143,33 @@ def _point(ns, x, y):
 
 def _camera_info(ns, intrinsics):
     k = np.array([intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1.0])
-    p = np.array([intrinsics.fx, 0, intrinsics.cx, 0, 0, intrinsics.fy, intrinsics.cy, 0,
-                  0, 0, 1.0, 0])
-    roi = _msg("sensor_msgs/msg/RegionOfInterest", x_offset=0, y_offset=0, height=0, width=0,
-               do_rectify=False)
+    p = np.array(
+        [intrinsics.fx, 0, intrinsics.cx, 0, 0, intrinsics.fy, intrinsics.cy, 0, 0, 0, 1.0, 0]
+    )
+    roi = _msg(
+        "sensor_msgs/msg/RegionOfInterest",
+        x_offset=0,
+        y_offset=0,
+        height=0,
+        width=0,
+        do_rectify=False,
+    )
     # A simulated pinhole has no distortion: plumb_bob with five zeros, as camera_calibration
     # writes for a perfect lens.
-    return _msg("sensor_msgs/msg/CameraInfo", header=_header(ns, CAMERA_FRAME),
-                height=intrinsics.height, width=intrinsics.width, distortion_model="plumb_bob",
-                d=np.zeros(5), k=k, r=np.eye(3).ravel(), p=p, binning_x=0, binning_y=0, roi=roi)
+    return _msg(
+        "sensor_msgs/msg/CameraInfo",
+        header=_header(ns, CAMERA_FRAME),
+        height=intrinsics.height,
+        width=intrinsics.width,
+        distortion_model="plumb_bob",
+        d=np.zeros(5),
+        k=k,
+        r=np.eye(3).ravel(),
+        p=p,
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
+    )
 
 
 def _image(ns, bgr, compressed, jpeg_quality):
@@ -152,12 +179,23 @@ def _image(ns, bgr, compressed, jpeg_quality):
         if not ok:
             raise ValueError("OpenCV could not encode the camera image as JPEG")
         # image_transport's compressed format string for a bgr8 image encoded as JPEG.
-        return _msg("sensor_msgs/msg/CompressedImage", header=header,
-                    format="bgr8; jpeg compressed bgr8", data=data.ravel())
+        return _msg(
+            "sensor_msgs/msg/CompressedImage",
+            header=header,
+            format="bgr8; jpeg compressed bgr8",
+            data=data.ravel(),
+        )
     height, width = bgr.shape[:2]
-    return _msg("sensor_msgs/msg/Image", header=header, height=height, width=width,
-                encoding="bgr8", is_bigendian=0, step=3 * width,
-                data=np.ascontiguousarray(bgr).reshape(-1))
+    return _msg(
+        "sensor_msgs/msg/Image",
+        header=header,
+        height=height,
+        width=width,
+        encoding="bgr8",
+        is_bigendian=0,
+        step=3 * width,
+        data=np.ascontiguousarray(bgr).reshape(-1),
+    )
 
 
 def _qos(durability):
@@ -171,12 +209,19 @@ def _qos(durability):
     )
 
     default = QosTime(*_DEFAULT_QOS_TIME)
-    return Qos(history=QosHistory.KEEP_LAST, depth=1 if durability == "latched" else 10,
-               reliability=QosReliability.RELIABLE,
-               durability=(QosDurability.TRANSIENT_LOCAL if durability == "latched"
-                           else QosDurability.VOLATILE),
-               deadline=default, lifespan=default, liveliness=QosLiveliness.AUTOMATIC,
-               liveliness_lease_duration=default, avoid_ros_namespace_conventions=False)
+    return Qos(
+        history=QosHistory.KEEP_LAST,
+        depth=1 if durability == "latched" else 10,
+        reliability=QosReliability.RELIABLE,
+        durability=(
+            QosDurability.TRANSIENT_LOCAL if durability == "latched" else QosDurability.VOLATILE
+        ),
+        deadline=default,
+        lifespan=default,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=default,
+        avoid_ros_namespace_conventions=False,
+    )
 
 
 class _BagWriter:
@@ -187,11 +232,14 @@ class _BagWriter:
 
         self.path = Path(path)
         if self.path.exists():
-            raise FileExistsError(f"bag folder {str(self.path)!r} already exists: rosbag2 "
-                                  f"writers create a new folder (remove it or choose another)")
+            raise FileExistsError(
+                f"bag folder {str(self.path)!r} already exists: rosbag2 "
+                f"writers create a new folder (remove it or choose another)"
+            )
         if not self.path.parent.is_dir():
-            raise FileNotFoundError(f"the bag's parent folder {str(self.path.parent)!r} does "
-                                    f"not exist")
+            raise FileNotFoundError(
+                f"the bag's parent folder {str(self.path.parent)!r} does not exist"
+            )
         plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
         self._writer = Writer(self.path, version=_BAG_VERSION, storage_plugin=plugin)
         self._writer.open()
@@ -199,7 +247,8 @@ class _BagWriter:
         for topic, msgtype in topics.items():
             qos = [_qos("latched" if topic == "/tf_static" else "volatile")]
             self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=_typestore(), offered_qos_profiles=qos)
+                topic, msgtype, typestore=_typestore(), offered_qos_profiles=qos
+            )
         self.counts = dict.fromkeys(topics, 0)
 
     def write(self, topic, log_ns, message):
@@ -252,8 +301,11 @@ class EpisodeBag:
     def __init__(self, path, world, *, compressed=False, jpeg_quality=90, storage="mcap"):
         if storage not in ("mcap", "sqlite3"):
             raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
-        if isinstance(jpeg_quality, bool) or not isinstance(jpeg_quality, int) or not (
-                1 <= jpeg_quality <= 100):
+        if (
+            isinstance(jpeg_quality, bool)
+            or not isinstance(jpeg_quality, int)
+            or not (1 <= jpeg_quality <= 100)
+        ):
             raise ValueError(f"jpeg_quality must be an int in 1..100, got {jpeg_quality!r}")
         for name in ("intrinsics", "model", "wheel_radius", "track_width"):
             if not hasattr(world, name):
@@ -300,17 +352,17 @@ class EpisodeBag:
         if self._finished:
             raise RuntimeError("this EpisodeBag is already finished")
         if len(self._times) != episode.frames or not np.array_equal(self._times, episode.time):
-            raise ValueError(f"episode has {episode.frames} frames but {len(self._times)} went "
-                             f"through on_frame: pass bag.on_frame to the follow() that made it")
+            raise ValueError(
+                f"episode has {episode.frames} frames but {len(self._times)} went "
+                f"through on_frame: pass bag.on_frame to the follow() that made it"
+            )
         from q1course.loop import body_twist  # loop loads MuJoCo; detect_bag does not need it
 
         bag = self._bag
         delay = episode.latency_frames / episode.camera_hz
         start = _ns(episode.time[0]) if episode.frames else 0
-        mount = _transform(start, "base_link", "camera_link", self._camera_xyz,
-                           self._camera_quat)
-        optical = _transform(start, "camera_link", CAMERA_FRAME, (0.0, 0.0, 0.0),
-                             _LINK_TO_OPTICAL)
+        mount = _transform(start, "base_link", "camera_link", self._camera_xyz, self._camera_quat)
+        optical = _transform(start, "camera_link", CAMERA_FRAME, (0.0, 0.0, 0.0), _LINK_TO_OPTICAL)
         bag.write("/tf_static", start, _msg("tf2_msgs/msg/TFMessage", transforms=[mount, optical]))
 
         previous = (0.0, 0.0)  # wheels at rest before the first frame
@@ -318,15 +370,22 @@ class EpisodeBag:
             ns = _ns(episode.time[k])
             acted = _ns(episode.time[k] + delay)
             if not episode.lost[k]:
-                bag.write("/target_position", acted,
-                          _point(ns, episode.target_x[k], episode.target_y[k]))
+                bag.write(
+                    "/target_position", acted, _point(ns, episode.target_x[k], episode.target_y[k])
+                )
             bag.write("/cmd_vel", acted, _twist(episode.linear_x[k], episode.angular_z[k]))
             xyz = (episode.robot_x[k], episode.robot_y[k], self._wheel_radius)
             q = _yaw_quaternion(episode.robot_yaw[k])
             moving = body_twist(*previous, self._wheel_radius, self._track_width)
             bag.write("/odom", ns, self._odometry(ns, xyz, q, moving))
-            bag.write("/tf", ns, _msg("tf2_msgs/msg/TFMessage",
-                                      transforms=[_transform(ns, "odom", "base_link", xyz, q)]))
+            bag.write(
+                "/tf",
+                ns,
+                _msg(
+                    "tf2_msgs/msg/TFMessage",
+                    transforms=[_transform(ns, "odom", "base_link", xyz, q)],
+                ),
+            )
             previous = (episode.wheel_left[k], episode.wheel_right[k])
         bag.close()
         self._finished = True
@@ -334,16 +393,24 @@ class EpisodeBag:
 
     @staticmethod
     def _odometry(ns, xyz, q, moving):
-        pose = _msg("geometry_msgs/msg/Pose",
-                    position=_msg("geometry_msgs/msg/Point", x=float(xyz[0]), y=float(xyz[1]),
-                                  z=float(xyz[2])),
-                    orientation=_quaternion(q))
-        return _msg("nav_msgs/msg/Odometry", header=_header(ns, "odom"), child_frame_id="base_link",
-                    pose=_msg("geometry_msgs/msg/PoseWithCovariance", pose=pose,
-                              covariance=np.zeros(36)),
-                    twist=_msg("geometry_msgs/msg/TwistWithCovariance",
-                               twist=_twist(moving.linear_x, moving.angular_z),
-                               covariance=np.zeros(36)))
+        pose = _msg(
+            "geometry_msgs/msg/Pose",
+            position=_msg(
+                "geometry_msgs/msg/Point", x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])
+            ),
+            orientation=_quaternion(q),
+        )
+        return _msg(
+            "nav_msgs/msg/Odometry",
+            header=_header(ns, "odom"),
+            child_frame_id="base_link",
+            pose=_msg("geometry_msgs/msg/PoseWithCovariance", pose=pose, covariance=np.zeros(36)),
+            twist=_msg(
+                "geometry_msgs/msg/TwistWithCovariance",
+                twist=_twist(moving.linear_x, moving.angular_z),
+                covariance=np.zeros(36),
+            ),
+        )
 
     def __enter__(self):
         return self
@@ -361,11 +428,15 @@ def _reader(bag):
 
     path = Path(bag)
     if not path.exists():
-        raise BagError(f"bag {str(path)!r} does not exist (expected a rosbag2 folder with "
-                       f"metadata.yaml, or a .mcap / .db3 file)")
+        raise BagError(
+            f"bag {str(path)!r} does not exist (expected a rosbag2 folder with "
+            f"metadata.yaml, or a .mcap / .db3 file)"
+        )
     if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise BagError(f"bag folder {str(path)!r} has no metadata.yaml: it is not a rosbag2 "
-                       f"(pass the folder `ros2 bag record` wrote, or its .mcap / .db3 file)")
+        raise BagError(
+            f"bag folder {str(path)!r} has no metadata.yaml: it is not a rosbag2 "
+            f"(pass the folder `ros2 bag record` wrote, or its .mcap / .db3 file)"
+        )
     if path.is_file() and path.suffix not in (".mcap", ".db3"):
         raise BagError(f"bag {str(path)!r} is neither a rosbag2 folder nor a .mcap / .db3 file")
     # Humble's sqlite3 bags carry no message definitions: decode them with Humble's.
@@ -373,8 +444,10 @@ def _reader(bag):
     try:
         reader.open()
     except Exception as err:  # noqa: BLE001 - rosbags, sqlite3, struct: many kinds
-        raise BagError(f"cannot read bag {str(path)!r} (truncated or not a rosbag2?): "
-                       f"{type(err).__name__}: {err}") from None
+        raise BagError(
+            f"cannot read bag {str(path)!r} (truncated or not a rosbag2?): "
+            f"{type(err).__name__}: {err}"
+        ) from None
     return reader
 
 
@@ -382,8 +455,9 @@ def bag_topics(bag):
     """The topics of a ROS 2 bag: ``{topic: (message type, message count)}``, sorted by name."""
     reader = _reader(bag)
     try:
-        return {topic: (info.msgtype, info.msgcount)
-                for topic, info in sorted(reader.topics.items())}
+        return {
+            topic: (info.msgtype, info.msgcount) for topic, info in sorted(reader.topics.items())
+        }
     finally:
         reader.close()
 
@@ -395,8 +469,10 @@ def _connections(reader, bag, topic, msgtypes):
         raise BagError(f"bag {str(bag)!r} has no topic {topic!r}; its topics: {listed or 'none'}")
     wrong = sorted({c.msgtype for c in found} - set(msgtypes))
     if wrong:
-        raise BagError(f"topic {topic!r} in bag {str(bag)!r} has type {wrong[0]}, expected "
-                       f"{' or '.join(msgtypes)}")
+        raise BagError(
+            f"topic {topic!r} in bag {str(bag)!r} has type {wrong[0]}, expected "
+            f"{' or '.join(msgtypes)}"
+        )
     return found
 
 
@@ -408,16 +484,19 @@ def read_messages(bag, topic, msgtypes=None):
     """
     reader = _reader(bag)
     try:
-        connections = _connections(reader, bag, topic, msgtypes or
-                                   sorted({c.msgtype for c in reader.connections}))
+        connections = _connections(
+            reader, bag, topic, msgtypes or sorted({c.msgtype for c in reader.connections})
+        )
         try:
             for connection, log_ns, raw in reader.messages(connections=connections):
                 yield log_ns, reader.deserialize(raw, connection.msgtype)
         except BagError:
             raise
         except Exception as err:  # noqa: BLE001 - as in _reader: a broken file, many kinds
-            raise BagError(f"bag {str(bag)!r} is damaged while reading {topic!r} (truncated?): "
-                           f"{type(err).__name__}: {err}") from None
+            raise BagError(
+                f"bag {str(bag)!r} is damaged while reading {topic!r} (truncated?): "
+                f"{type(err).__name__}: {err}"
+            ) from None
     finally:
         reader.close()
 
@@ -434,36 +513,46 @@ def image_to_bgr(message):
     if hasattr(message, "encoding"):
         encoding = message.encoding.lower()
         if encoding.startswith("mono") or encoding in ("8uc1", "16uc1", "32fc1"):
-            raise BagError(f"image encoding {message.encoding!r} is single-channel (grey or "
-                           f"depth): the colour detector needs bgr8 or rgb8 images (record the "
-                           f"camera's colour stream)")
+            raise BagError(
+                f"image encoding {message.encoding!r} is single-channel (grey or "
+                f"depth): the colour detector needs bgr8 or rgb8 images (record the "
+                f"camera's colour stream)"
+            )
         if encoding not in ("bgr8", "rgb8"):
-            raise BagError(f"image encoding {message.encoding!r} is not supported: use bgr8 or "
-                           f"rgb8 (or a jpeg / png CompressedImage)")
+            raise BagError(
+                f"image encoding {message.encoding!r} is not supported: use bgr8 or "
+                f"rgb8 (or a jpeg / png CompressedImage)"
+            )
         height, width, step = int(message.height), int(message.width), int(message.step)
         data = np.asarray(message.data, dtype=np.uint8)
         if width == 0 or height == 0 or step < 3 * width or data.size < step * height:
-            raise BagError(f"{encoding} image of {width}x{height} with step {step} has "
-                           f"{data.size} bytes of data, expected {step * height} (step >= "
-                           f"{3 * width})")
-        rows = data[:step * height].reshape(height, step)[:, :3 * width]
+            raise BagError(
+                f"{encoding} image of {width}x{height} with step {step} has "
+                f"{data.size} bytes of data, expected {step * height} (step >= "
+                f"{3 * width})"
+            )
+        rows = data[: step * height].reshape(height, step)[:, : 3 * width]
         image = rows.reshape(height, width, 3)
         if encoding == "rgb8":
             return cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
         return np.ascontiguousarray(image)
     form = message.format.lower()
     if form.startswith("mono") or "compresseddepth" in form or "16uc1" in form:
-        raise BagError(f"compressed image format {message.format!r} is not a colour image: the "
-                       f"colour detector needs bgr8 / rgb8 jpeg or png")
+        raise BagError(
+            f"compressed image format {message.format!r} is not a colour image: the "
+            f"colour detector needs bgr8 / rgb8 jpeg or png"
+        )
     if not any(name in form for name in ("jpeg", "jpg", "png")):
-        raise BagError(f"compressed image format {message.format!r} is not supported: use jpeg "
-                       f"or png")
+        raise BagError(
+            f"compressed image format {message.format!r} is not supported: use jpeg or png"
+        )
     # image_transport's compressed plugin encodes colour as bgr8, so imdecode's BGR is right
     # for "rgb8; jpeg compressed bgr8" too; a plain "jpeg" / "png" file is BGR for OpenCV.
     image = cv2.imdecode(np.asarray(message.data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if image is None:
-        raise BagError(f"compressed image ({message.format!r}, {len(message.data)} bytes) could "
-                       f"not be decoded")
+        raise BagError(
+            f"compressed image ({message.format!r}, {len(message.data)} bytes) could not be decoded"
+        )
     return image
 
 
@@ -477,6 +566,7 @@ def read_images(bag, topic=IMAGE_TOPIC):
         try:
             image = image_to_bgr(message)
         except BagError as err:
-            raise BagError(f"{topic!r} in {str(bag)!r} at stamp {stamp_ns(message.header)} ns: "
-                           f"{err}") from None
+            raise BagError(
+                f"{topic!r} in {str(bag)!r} at stamp {stamp_ns(message.header)} ns: {err}"
+            ) from None
         yield stamp_ns(message.header), log_ns, image

@@ -72,14 +72,22 @@ class SafetyLayer:
         The watchdog is holding the robot (no fresh command for more than ``timeout`` s).
     """
 
-    def __init__(self, max_linear=0.2, max_angular=1.0, max_linear_accel=0.5,
-                 max_angular_accel=10.0, timeout=0.5):
+    def __init__(
+        self,
+        max_linear=0.2,
+        max_angular=1.0,
+        max_linear_accel=0.5,
+        max_angular_accel=10.0,
+        timeout=0.5,
+    ):
         self.max_linear = real_number("max_linear", max_linear, minimum=0, strict=True)
         self.max_angular = real_number("max_angular", max_angular, minimum=0, strict=True)
-        self.max_linear_accel = real_number("max_linear_accel", max_linear_accel, minimum=0,
-                                            strict=True)
-        self.max_angular_accel = real_number("max_angular_accel", max_angular_accel, minimum=0,
-                                             strict=True)
+        self.max_linear_accel = real_number(
+            "max_linear_accel", max_linear_accel, minimum=0, strict=True
+        )
+        self.max_angular_accel = real_number(
+            "max_angular_accel", max_angular_accel, minimum=0, strict=True
+        )
         self.timeout = real_number("timeout", timeout, minimum=0, strict=True)
         self.reset()
 
@@ -91,8 +99,8 @@ class SafetyLayer:
         self.timed_out = False
         self._output = Twist(0.0, 0.0)
         self._target = Twist(0.0, 0.0)
-        self._last_step = None      # time of the previous step, s
-        self._last_command = None   # time of the last fresh command, s
+        self._last_step = None  # time of the previous step, s
+        self._last_command = None  # time of the last fresh command, s
 
     def estop(self):
         """Latch the emergency stop: every step returns zero until :meth:`reset`."""
@@ -127,13 +135,17 @@ class SafetyLayer:
             return self._output
         stale = self._last_command is None or t - self._last_command > self.timeout
         if stale and not self.timed_out and self._last_command is not None:
-            _log.warning("watchdog: no command for %.2f s (timeout %.2f s): ramping to a stop",
-                         t - self._last_command, self.timeout)
+            _log.warning(
+                "watchdog: no command for %.2f s (timeout %.2f s): ramping to a stop",
+                t - self._last_command,
+                self.timeout,
+            )
         self.timed_out = stale and self._last_command is not None
         target = Twist(0.0, 0.0) if stale else self._target
         self._output = Twist(
             _toward(self._output.linear_x, target.linear_x, self.max_linear_accel * dt),
-            _toward(self._output.angular_z, target.angular_z, self.max_angular_accel * dt))
+            _toward(self._output.angular_z, target.angular_z, self.max_angular_accel * dt),
+        )
         return self._output
 
     @staticmethod
@@ -142,8 +154,9 @@ class SafetyLayer:
         try:
             v, w = float(command.linear_x), float(command.angular_z)
         except (AttributeError, TypeError, ValueError):
-            raise TypeError(f"command must be a Twist (linear_x m/s, angular_z rad/s) or None, "
-                            f"got {command!r}") from None
+            raise TypeError(
+                f"command must be a Twist (linear_x m/s, angular_z rad/s) or None, got {command!r}"
+            ) from None
         if not (math.isfinite(v) and math.isfinite(w)):
             _log.warning("rejected a non-finite command linear_x=%r, angular_z=%r", v, w)
             return None
@@ -155,6 +168,11 @@ class SafetyLayer:
             _log.info("watchdog: commands again after %.2f s", t - self._last_command)
         self._target = Twist(_clamp(v, self.max_linear), _clamp(w, self.max_angular))
         if self._target != Twist(v, w):
-            _log.debug("clamped linear_x=%.3f, angular_z=%.3f to %.3f, %.3f", v, w,
-                       self._target.linear_x, self._target.angular_z)
+            _log.debug(
+                "clamped linear_x=%.3f, angular_z=%.3f to %.3f, %.3f",
+                v,
+                w,
+                self._target.linear_x,
+                self._target.angular_z,
+            )
         self._last_command = t

@@ -84,8 +84,11 @@ class World:
         self._renderers = {}
         self._finalizer = weakref.finalize(self, _close_all, self._renderers)
         self._ids()
-        self._light_defaults = (self.model.light_diffuse.copy(), self.model.vis.headlight.ambient.copy(),
-                                self.model.vis.headlight.diffuse.copy())
+        self._light_defaults = (
+            self.model.light_diffuse.copy(),
+            self.model.vis.headlight.ambient.copy(),
+            self.model.vis.headlight.diffuse.copy(),
+        )
         self.reset(seed)
 
     def _ids(self):
@@ -103,7 +106,9 @@ class World:
     @property
     def intrinsics(self):
         """Pinhole intrinsics of the robot camera at this world's image size."""
-        return Intrinsics.from_fovy(float(self.model.cam_fovy[self._camera_id]), self.width, self.height)
+        return Intrinsics.from_fovy(
+            float(self.model.cam_fovy[self._camera_id]), self.width, self.height
+        )
 
     @property
     def wheel_radius(self):
@@ -148,9 +153,13 @@ class World:
         robot = Pose2D(*rng.uniform(-0.5, 0.5, 2), rng.uniform(-math.pi, math.pi))
         self.place_robot(robot.x, robot.y, robot.yaw)
         if self.scenario == "behind":
-            self._place_ball_around(rng, robot, distance=(0.8, 1.6), bearing=(math.radians(140), math.radians(220)))
+            self._place_ball_around(
+                rng, robot, distance=(0.8, 1.6), bearing=(math.radians(140), math.radians(220))
+            )
         else:
-            self._place_ball_around(rng, robot, distance=(1.0, 2.0), bearing=(-math.radians(25), math.radians(25)))
+            self._place_ball_around(
+                rng, robot, distance=(1.0, 2.0), bearing=(-math.radians(25), math.radians(25))
+            )
         if self.scenario == "moving":
             self._start_path(rng)
         elif self.scenario == "distractor":
@@ -164,7 +173,9 @@ class World:
             if max(abs(x), abs(y)) < _PLACEABLE:
                 self.place_ball(x, y)
                 return
-        raise RuntimeError("could not place the ball inside the arena")  # unreachable for this arena
+        raise RuntimeError(
+            "could not place the ball inside the arena"
+        )  # unreachable for this arena
 
     def _start_path(self, rng):
         """An ellipse through the ball's start, inside the walls, travelled at about 0.1 m/s."""
@@ -206,11 +217,20 @@ class World:
         ball_bearing = wrap_angle(math.atan2(ball[1] - robot.y, ball[0] - robot.x) - robot.yaw)
         in_view = math.radians(26)
         # Bearings at least 8 degrees from the ball and from each other, so nothing hides the ball.
-        free = [b for b in np.radians(np.arange(-24, 25, 8.0)) if abs(b - ball_bearing) > math.radians(8)]
+        free = [
+            b
+            for b in np.radians(np.arange(-24, 25, 8.0))
+            if abs(b - ball_bearing) > math.radians(8)
+        ]
         bearings = rng.choice(free, size=3, replace=False)
-        distances = (rng.uniform(0.6, 1.0) * ball_distance, rng.uniform(0.6, 1.0) * ball_distance,
-                     ball_distance + rng.uniform(0.6, 1.0))
-        for name, bearing, distance in zip(("orange_box", "magenta_box", "red_block"), bearings, distances):
+        distances = (
+            rng.uniform(0.6, 1.0) * ball_distance,
+            rng.uniform(0.6, 1.0) * ball_distance,
+            ball_distance + rng.uniform(0.6, 1.0),
+        )
+        for name, bearing, distance in zip(
+            ("orange_box", "magenta_box", "red_block"), bearings, distances
+        ):
             angle = robot.yaw + float(np.clip(bearing, -in_view, in_view))
             x = np.clip(robot.x + distance * math.cos(angle), -_PLACEABLE, _PLACEABLE)
             y = np.clip(robot.y + distance * math.sin(angle), -_PLACEABLE, _PLACEABLE)
@@ -219,17 +239,17 @@ class World:
     def place_robot(self, x, y, yaw=0.0):
         """Put the robot at rest at ``(x, y)`` metres facing ``yaw`` radians."""
         adr = self._robot_joint.qposadr[0]
-        self.data.qpos[adr:adr + 7] = [x, y, self.wheel_radius, *_quat_of_yaw(yaw)]
+        self.data.qpos[adr : adr + 7] = [x, y, self.wheel_radius, *_quat_of_yaw(yaw)]
         dof = self._robot_joint.dofadr[0]
-        self.data.qvel[dof:dof + 6] = 0.0
+        self.data.qvel[dof : dof + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def place_ball(self, x, y):
         """Put the ball at rest on the floor at ``(x, y)`` metres."""
         adr = self._ball_joint.qposadr[0]
-        self.data.qpos[adr:adr + 7] = [x, y, BALL_RADIUS, 1, 0, 0, 0]
+        self.data.qpos[adr : adr + 7] = [x, y, BALL_RADIUS, 1, 0, 0, 0]
         dof = self._ball_joint.dofadr[0]
-        self.data.qvel[dof:dof + 6] = 0.0
+        self.data.qvel[dof : dof + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def place_prop(self, name, x, y, yaw=0.0):
@@ -260,13 +280,13 @@ class World:
     def robot_pose(self):
         """The robot's planar pose (metres, radians)."""
         adr = self._robot_joint.qposadr[0]
-        q = self.data.qpos[adr:adr + 7]
+        q = self.data.qpos[adr : adr + 7]
         return Pose2D(float(q[0]), float(q[1]), _yaw_of(q[3:7]))
 
     def ball_position(self):
         """The ball centre ``(x, y, z)`` in metres."""
         adr = self._ball_joint.qposadr[0]
-        return self.data.qpos[adr:adr + 3].copy()
+        return self.data.qpos[adr : adr + 3].copy()
 
     def ball_distance(self):
         """Horizontal distance from the robot's centre to the ball's centre, metres."""
@@ -277,7 +297,9 @@ class World:
         """True horizontal angle of the ball centre from the camera's optical axis (rad, + left)."""
         cam_pos = self.data.cam_xpos[self._camera_id]
         cam_rot = self.data.cam_xmat[self._camera_id].reshape(3, 3)
-        rel = cam_rot.T @ (self.ball_position() - cam_pos)  # camera frame: x right, y up, -z forward
+        rel = cam_rot.T @ (
+            self.ball_position() - cam_pos
+        )  # camera frame: x right, y up, -z forward
         return math.atan2(-rel[0], -rel[2])
 
     # --- acting and stepping -----------------------------------------------------------------
@@ -374,8 +396,9 @@ class World:
         if dropout >= 1:
             raise ValueError(f"dropout must be a share of pixels in [0, 1), got {dropout!r}")
         min_range = real_number("min_range", min_range, minimum=0)
-        max_range = real_number("max_range", max_range, minimum=min_range, strict=True,
-                                allow_inf=True)
+        max_range = real_number(
+            "max_range", max_range, minimum=min_range, strict=True, allow_inf=True
+        )
         if seed is None:
             seed = (self.seed, round(self.data.time / self.timestep))
         elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):

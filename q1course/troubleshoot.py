@@ -78,32 +78,60 @@ def check_model(model, camera_hz=30.0):
         geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body]
         radius = max((float(model.geom_rbound[g]) for g in geoms), default=0.0)
         # A hinge's armature (rotor inertia) adds to the body's inertia about that joint.
-        armature = max((float(model.dof_armature[d]) for d in range(model.nv)
-                        if model.dof_bodyid[d] == body and model.jnt_type[model.dof_jntid[d]] ==
-                        mujoco.mjtJoint.mjJNT_HINGE), default=0.0)
+        armature = max(
+            (
+                float(model.dof_armature[d])
+                for d in range(model.nv)
+                if model.dof_bodyid[d] == body
+                and model.jnt_type[model.dof_jntid[d]] == mujoco.mjtJoint.mjJNT_HINGE
+            ),
+            default=0.0,
+        )
         if mass < MIN_MASS:
             light.append(f"{name} {mass:.2g} kg")
-        size = mass * radius ** 2
+        size = mass * radius**2
         inertia = float(model.body_inertia[body].min()) + armature
         if size > 0 and inertia < MIN_INERTIA_RATIO * size:
-            flat.append(f"{name} {inertia:.1e} kg m² (< {MIN_INERTIA_RATIO:g} x m r² = "
-                        f"{MIN_INERTIA_RATIO * size:.1e})")
+            flat.append(
+                f"{name} {inertia:.1e} kg m² (< {MIN_INERTIA_RATIO:g} x m r² = "
+                f"{MIN_INERTIA_RATIO * size:.1e})"
+            )
     moving = len(_moving_bodies(model))
     findings = [
-        Finding("masses", not light, f"{moving} moving bodies, all >= {MIN_MASS * 1000:g} g"
-                if not light else "too light: " + ", ".join(light)),
-        Finding("inertias", not flat, "every moving body's inertia fits its mass and size"
-                if not flat else "near zero: " + ", ".join(flat)),
+        Finding(
+            "masses",
+            not light,
+            f"{moving} moving bodies, all >= {MIN_MASS * 1000:g} g"
+            if not light
+            else "too light: " + ", ".join(light),
+        ),
+        Finding(
+            "inertias",
+            not flat,
+            "every moving body's inertia fits its mass and size"
+            if not flat
+            else "near zero: " + ", ".join(flat),
+        ),
     ]
     timestep = float(model.opt.timestep)
     contact = float(np.min(model.geom_solref[:, 0]))
-    findings.append(Finding(
-        "timestep", timestep <= contact / STEPS_PER_CONTACT + 1e-12,
-        f"{1000 * timestep:.3g} ms step, stiffest contact time constant {1000 * contact:.3g} ms "
-        f"(the step should be at most 1/{STEPS_PER_CONTACT} of it)"))
+    findings.append(
+        Finding(
+            "timestep",
+            timestep <= contact / STEPS_PER_CONTACT + 1e-12,
+            f"{1000 * timestep:.3g} ms step, stiffest contact time constant "
+            f"{1000 * contact:.3g} ms "
+            f"(the step should be at most 1/{STEPS_PER_CONTACT} of it)",
+        )
+    )
     per_frame = 1 / (camera_hz * timestep)
-    findings.append(Finding("steps per camera frame", per_frame >= 4,
-                            f"{per_frame:.1f} physics steps per frame at {camera_hz:g} Hz"))
+    findings.append(
+        Finding(
+            "steps per camera frame",
+            per_frame >= 4,
+            f"{per_frame:.1f} physics steps per frame at {camera_hz:g} Hz",
+        )
+    )
     return findings
 
 
@@ -116,12 +144,20 @@ def check_gain(kp, fx=Q1_CAMERA.fx, camera_hz=30.0, latency_frames=1.3):
     limit = analysis.max_stable_kp_sampled(fx, camera_hz, latency_frames)
     recommended = analysis.recommended_kp(fx, latency_frames / camera_hz, 60, camera_hz=camera_hz)
     ratio = kp / limit
-    note = ("unstable: the heading oscillates (lower kp)" if ratio >= 1 else
-            "stable, little margin" if kp > recommended else "stable with >= 60° phase margin")
-    return Finding("gain", ratio < 1,
-                   f"kp = {kp:.4g} is {ratio:.2f} x the stable limit {limit:.4f} "
-                   f"(fx {fx:.0f} px, {camera_hz:g} Hz, {latency_frames:g} frames latency; "
-                   f"recommended <= {recommended:.4f}): {note}")
+    note = (
+        "unstable: the heading oscillates (lower kp)"
+        if ratio >= 1
+        else "stable, little margin"
+        if kp > recommended
+        else "stable with >= 60° phase margin"
+    )
+    return Finding(
+        "gain",
+        ratio < 1,
+        f"kp = {kp:.4g} is {ratio:.2f} x the stable limit {limit:.4f} "
+        f"(fx {fx:.0f} px, {camera_hz:g} Hz, {latency_frames:g} frames latency; "
+        f"recommended <= {recommended:.4f}): {note}",
+    )
 
 
 def jitter(episode):
@@ -162,8 +198,12 @@ def trace_command(episode, wheel_radius, track_width, moving=0.01):
         speed[:-1] = step
         speed[-1] = step[-1]
     # The speeds the kinematics ask for, one frame later (what the wheels get after a frame).
-    asked = np.array([wheel_speeds(Twist(v, w), wheel_radius, track_width)
-                      for v, w in zip(episode.linear_x, episode.angular_z)]).reshape(-1, 2)
+    asked = np.array(
+        [
+            wheel_speeds(Twist(v, w), wheel_radius, track_width)
+            for v, w in zip(episode.linear_x, episode.angular_z)
+        ]
+    ).reshape(-1, 2)
     got = np.stack([episode.wheel_left, episode.wheel_right], axis=1)
     commanded = (episode.linear_x != 0) | (episode.angular_z != 0)
     as_asked = np.all(np.abs(got - asked) <= 0.05 * np.abs(asked) + 1e-6, axis=1)
@@ -173,11 +213,18 @@ def trace_command(episode, wheel_radius, track_width, moving=0.01):
         ("wheels: the speed the command asks for", commanded & as_asked),
         (f"robot: moving faster than {moving:g} m/s", speed > moving),
     ]
-    rows = [{"stage": name, "frames": f"{int(hit.sum())} / {episode.frames}",
-             "share": float(hit.mean()) if episode.frames else 0.0} for name, hit in stages]
+    rows = [
+        {
+            "stage": name,
+            "frames": f"{int(hit.sum())} / {episode.frames}",
+            "share": float(hit.mean()) if episode.frames else 0.0,
+        }
+        for name, hit in stages
+    ]
     broken = next((row["stage"] for row in rows if row["share"] < 0.05), None)
-    verdict = ("every stage passes the command on" if broken is None else
-               f"the chain breaks at '{broken}'")
+    verdict = (
+        "every stage passes the command on" if broken is None else f"the chain breaks at '{broken}'"
+    )
     return rows, verdict
 
 
@@ -192,11 +239,14 @@ def frame_budget(episode):
     cost = sum(per_frame.values())
     period = 1000 / episode.camera_hz
     top = sorted(per_frame.items(), key=lambda item: -item[1])[:2]
-    return Finding("frame budget", cost <= period,
-                   f"{cost:.1f} ms per frame against {period:.1f} ms between frames at "
-                   f"{episode.camera_hz:g} Hz, {episode.image_width}x{episode.image_height} "
-                   f"({', '.join(f'{s} {ms:.1f} ms' for s, ms in top)}): can hold "
-                   f"{1000 / cost if cost else math.inf:.0f} frames/s")
+    return Finding(
+        "frame budget",
+        cost <= period,
+        f"{cost:.1f} ms per frame against {period:.1f} ms between frames at "
+        f"{episode.camera_hz:g} Hz, {episode.image_width}x{episode.image_height} "
+        f"({', '.join(f'{s} {ms:.1f} ms' for s, ms in top)}): can hold "
+        f"{1000 / cost if cost else math.inf:.0f} frames/s",
+    )
 
 
 def doctor_checks():

@@ -60,8 +60,13 @@ def show_images(images, titles=None, columns=3, width=10.0, crop=None):
     rows = math.ceil(len(images) / columns)
     height, image_width = images[0].shape[:2]
     cell = width / columns
-    figure, axes = plt.subplots(rows, columns, figsize=(width, rows * (cell * height / image_width + 0.35)),
-                                dpi=DPI, squeeze=False)
+    figure, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(width, rows * (cell * height / image_width + 0.35)),
+        dpi=DPI,
+        squeeze=False,
+    )
     for axis in axes.flat:
         axis.axis("off")
     for axis, image, title in zip(axes.flat, images, titles):
@@ -80,20 +85,31 @@ def hue_wheel(ranges=vision.RED, saturation=255, value=255):
     -------
     matplotlib.figure.Figure
     """
-    figure, (wheel, strip) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=DPI, gridspec_kw={"width_ratios": [1, 1.6]})
+    figure, (wheel, strip) = plt.subplots(
+        1, 2, figsize=(10, 3.6), dpi=DPI, gridspec_kw={"width_ratios": [1, 1.6]}
+    )
     hues = np.arange(180)
     hsv = np.array([[[h, saturation, value] for h in hues]], np.uint8)
     colours = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0] / 255
     accepted = np.zeros(180, bool)
     for lower, upper in ranges:
-        accepted[int(lower[0]):int(upper[0]) + 1] = True
-    for h in hues:  # OpenCV hue h is 2h degrees; counter-clockwise from the right, like a colour wheel
+        accepted[int(lower[0]) : int(upper[0]) + 1] = True
+    for (
+        h
+    ) in hues:  # OpenCV hue h is 2h degrees; counter-clockwise from the right, like a colour wheel
         wheel.add_patch(Wedge((0, 0), 1.0, 2 * h, 2 * h + 2, width=0.35, color=colours[h]))
         if accepted[h]:
             wheel.add_patch(Wedge((0, 0), 1.12, 2 * h, 2 * h + 2, width=0.1, color="black"))
     for h in (0, 10, 30, 60, 90, 120, 150, 160):
         angle = math.radians(2 * h)
-        wheel.text(1.27 * math.cos(angle), 1.27 * math.sin(angle), str(h), ha="center", va="center", fontsize=9)
+        wheel.text(
+            1.27 * math.cos(angle),
+            1.27 * math.sin(angle),
+            str(h),
+            ha="center",
+            va="center",
+            fontsize=9,
+        )
     wheel.text(0, 0, "OpenCV hue\n0..179\n(x2 = degrees)", ha="center", va="center", fontsize=9)
     wheel.set_xlim(-1.45, 1.45)
     wheel.set_ylim(-1.45, 1.45)
@@ -127,8 +143,10 @@ def mask_overlay(bgr, predicted, truth):
     """
     predicted, truth = np.asarray(predicted) != 0, np.asarray(truth) != 0
     if predicted.shape != truth.shape or bgr.shape[:2] != truth.shape:
-        raise ValueError(f"bgr, predicted and truth must have the same height and width, got "
-                         f"{bgr.shape[:2]}, {predicted.shape}, {truth.shape}")
+        raise ValueError(
+            f"bgr, predicted and truth must have the same height and width, got "
+            f"{bgr.shape[:2]}, {predicted.shape}, {truth.shape}"
+        )
     canvas = (bgr // 2).astype(np.uint8)
     canvas[predicted & truth] = (0, 200, 0)
     canvas[predicted & ~truth] = (0, 0, 255)
@@ -142,8 +160,12 @@ _STAGES = (  # (label, what it is here, article's ROS piece, (x, y))
     ("Action", "wheel speeds\n(differential drive)", "/cmd_vel -> motors", (0.0, -1.0)),
     ("World", "sim.World (MuJoCo)\nrobot, ball, camera", "Gazebo", (-1.0, 0.0)),
 )
-_LINKS = ("Target (x, y, area)\n/target_position", "Twist\n/cmd_vel", "robot moves,\nthe view changes",
-          "BGR image\n/camera/image_raw")
+_LINKS = (
+    "Target (x, y, area)\n/target_position",
+    "Twist\n/cmd_vel",
+    "robot moves,\nthe view changes",
+    "BGR image\n/camera/image_raw",
+)
 
 
 def loop_diagram():
@@ -156,21 +178,56 @@ def loop_diagram():
     figure, axis = plt.subplots(figsize=(8, 6), dpi=DPI)
     centres = [np.array(stage[3]) * np.array([2.3, 1.6]) for stage in _STAGES]
     for (label, what, ros, _), centre in zip(_STAGES, centres):
-        axis.add_patch(FancyBboxPatch(centre - (0.95, 0.42), 1.9, 0.84, boxstyle="round,pad=0.05",
-                                      facecolor="#e8f0fa", edgecolor="#2c5d8f", linewidth=1.5))
+        axis.add_patch(
+            FancyBboxPatch(
+                centre - (0.95, 0.42),
+                1.9,
+                0.84,
+                boxstyle="round,pad=0.05",
+                facecolor="#e8f0fa",
+                edgecolor="#2c5d8f",
+                linewidth=1.5,
+            )
+        )
         axis.text(*(centre + (0, 0.2)), label, ha="center", va="center", fontsize=13, weight="bold")
-        axis.text(*(centre - (0, 0.12)), what, ha="center", va="center", fontsize=9, family="monospace")
-        axis.text(*(centre - (0, 0.58)), f"article: {ros}", ha="center", va="center", fontsize=8, color="#555")
+        axis.text(
+            *(centre - (0, 0.12)), what, ha="center", va="center", fontsize=9, family="monospace"
+        )
+        axis.text(
+            *(centre - (0, 0.58)),
+            f"article: {ros}",
+            ha="center",
+            va="center",
+            fontsize=8,
+            color="#555",
+        )
     for index, text in enumerate(_LINKS):
         start, end = centres[index], centres[(index + 1) % len(centres)]
         direction = (end - start) / np.linalg.norm(end - start)
         offset = direction * np.array([0.9, 0.6]) * 1.1
-        axis.add_patch(FancyArrowPatch(start + offset, end - offset, arrowstyle="-|>", mutation_scale=18,
-                                       connectionstyle="arc3,rad=-0.25", color="#2c5d8f", linewidth=1.8))
+        axis.add_patch(
+            FancyArrowPatch(
+                start + offset,
+                end - offset,
+                arrowstyle="-|>",
+                mutation_scale=18,
+                connectionstyle="arc3,rad=-0.25",
+                color="#2c5d8f",
+                linewidth=1.8,
+            )
+        )
         middle = (start + end) / 2
         axis.text(*(middle * 1.42), text, ha="center", va="center", fontsize=8.5, color="#1d3f61")
-    axis.text(0, 0, "the loop runs\nevery camera frame\n(latency matters)", ha="center", va="center",
-              fontsize=9, style="italic", color="#555")
+    axis.text(
+        0,
+        0,
+        "the loop runs\nevery camera frame\n(latency matters)",
+        ha="center",
+        va="center",
+        fontsize=9,
+        style="italic",
+        color="#555",
+    )
     axis.set_xlim(-3.6, 3.6)
     axis.set_ylim(-2.5, 2.5)
     axis.set_aspect("equal")
@@ -210,16 +267,24 @@ def print_table(rows, columns=None, float_format=".2f"):
         raise ValueError(f"columns must be keys of every row; missing: {missing}")
     specs = float_format if isinstance(float_format, dict) else {}
     default = ".2f" if isinstance(float_format, dict) else float_format
-    cells = [[_format(row[column], specs.get(column, default)) for column in columns] for row in rows]
+    cells = [
+        [_format(row[column], specs.get(column, default)) for column in columns] for row in rows
+    ]
     headers = [column.split("\n") for column in columns]
     depth = max(len(lines) for lines in headers)
     headers = [[""] * (depth - len(lines)) + lines for lines in headers]  # bottom-aligned
-    widths = [max(*(len(line) for line in header), *(len(line[i]) for line in cells))
-              for i, header in enumerate(headers)]
+    widths = [
+        max(*(len(line) for line in header), *(len(line[i]) for line in cells))
+        for i, header in enumerate(headers)
+    ]
     aligned = [str.ljust if isinstance(rows[0][column], str) else str.rjust for column in columns]
     for level in range(depth):
-        print("  ".join(align(header[level], width)
-                        for header, width, align in zip(headers, widths, aligned)))
+        print(
+            "  ".join(
+                align(header[level], width)
+                for header, width, align in zip(headers, widths, aligned)
+            )
+        )
     print("  ".join("-" * width for width in widths))
     for line in cells:
         print("  ".join(align(cell, width) for cell, width, align in zip(line, widths, aligned)))

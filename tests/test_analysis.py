@@ -21,8 +21,12 @@ def test_article_gain_in_this_camera():
     assert ct.poles(ct.feedback(loop, 1)) == pytest.approx([-0.01 * FX])  # time constant 1/K
 
 
-STABLE_CASES = [(kp, delay) for kp in (0.005, 0.01, 0.02, 0.04) for delay in (0.01, 1 / 30, 0.06, 0.1)
-                if kp * FX * delay < math.pi / 2 * 0.95]  # (0.04, 0.1) is unstable: no margins to compare
+STABLE_CASES = [
+    (kp, delay)
+    for kp in (0.005, 0.01, 0.02, 0.04)
+    for delay in (0.01, 1 / 30, 0.06, 0.1)
+    if kp * FX * delay < math.pi / 2 * 0.95
+]  # (0.04, 0.1) is unstable: no margins to compare
 
 
 @pytest.mark.parametrize("kp, delay", STABLE_CASES)
@@ -57,7 +61,7 @@ def test_closed_loop_step_has_unit_dc_gain_and_first_order_shape():
     info = ct.step_info(analysis.closed_loop(0.01, FX), timepts=np.linspace(0, 3, 30001))
     tau = 1 / (0.01 * FX)
     assert info["SteadyStateValue"] == pytest.approx(1.0)
-    assert info["RiseTime"] == pytest.approx(math.log(9) * tau, rel=0.002)   # 10 % -> 90 %
+    assert info["RiseTime"] == pytest.approx(math.log(9) * tau, rel=0.002)  # 10 % -> 90 %
     assert info["SettlingTime"] == pytest.approx(math.log(50) * tau, rel=0.002)
     assert info["Overshoot"] == pytest.approx(0.0, abs=1e-6)
 
@@ -111,7 +115,9 @@ def test_fractional_delay_model_matches_nonlinear_simulation(delay_frames):
     hz, kp = 30.0, 0.012
     beta0 = 0.02  # 10.6 px: no clamp, tan(beta) ~ beta to 0.01 %
     controller = PController(kp=kp, image_center_x=Q1_CAMERA.cx, max_angular=10.0)
-    run = analysis.simulate_heading(controller, beta0, camera_hz=hz, delay=delay_frames / hz, duration=1.5)
+    run = analysis.simulate_heading(
+        controller, beta0, camera_hz=hz, delay=delay_frames / hz, duration=1.5
+    )
     loop = analysis.sampled_heading_loop(kp, FX, hz, delay_frames)
     response = ct.step_response(ct.feedback(loop, 1), run.t)
     predicted = beta0 * (1 - np.asarray(response.outputs))  # error = step - heading
@@ -128,12 +134,12 @@ def test_simulation_continuous_limit_is_exponential():
 def test_clamp_turns_a_200px_error_at_constant_rate():
     kp = 0.01
     controller = PController(kp=kp, image_center_x=Q1_CAMERA.cx)
-    beta0 = math.atan(200 / FX)                        # 200 px left of the axis
+    beta0 = math.atan(200 / FX)  # 200 px left of the axis
     run = analysis.simulate_heading(controller, beta0, camera_hz=2000.0, duration=1.0)
     error = FX * np.tan(run.bearing)
-    saturated = error > 100                            # kp * error > 1 rad/s
+    saturated = error > 100  # kp * error > 1 rad/s
     assert np.all(run.angular_z[saturated] == 1.0)
-    t_clamp = (beta0 - math.atan(100 / FX)) / 1.0      # turning at 1 rad/s
+    t_clamp = (beta0 - math.atan(100 / FX)) / 1.0  # turning at 1 rad/s
     t_100 = run.t[np.argmax(error <= 100)]
     assert t_100 == pytest.approx(t_clamp, abs=2e-3)
     # Then the linear part: ~exponential from 100 px with rate K (small-angle).
@@ -172,7 +178,7 @@ def test_simulation_driving_towards_target():
     x0, y0 = 2.0 * math.cos(beta0), 2.0 * math.sin(beta0)
     ahead = x0 - 0.2 * run.t
     visible = np.isfinite(run.target_x)
-    assert visible[0] and not visible[-1]              # it leaves the field of view near the target
+    assert visible[0] and not visible[-1]  # it leaves the field of view near the target
     expected = np.arctan2(y0, ahead)
     assert run.bearing[visible] == pytest.approx(expected[visible], abs=1e-6)
     assert run.distance[visible] == pytest.approx(np.hypot(ahead, y0)[visible], abs=1e-6)
@@ -186,7 +192,7 @@ def test_target_behind_is_found_only_by_search():
     assert found.any()
     half_fov = Q1_CAMERA.hfov / 2
     assert search.t[np.argmax(found)] == pytest.approx((math.pi - half_fov) / 0.5, abs=2 / 30)
-    assert abs(search.bearing[-1]) < 0.01          # then centred by the P controller
+    assert abs(search.bearing[-1]) < 0.01  # then centred by the P controller
     stop = analysis.simulate_heading(PController(on_lost="stop"), behind, duration=10.0)
     assert not np.isfinite(stop.target_x).any()
     assert stop.bearing == pytest.approx(np.full(len(stop.t), behind))
@@ -196,7 +202,7 @@ def test_recommended_kp_phase_margin():
     delay = 1 / 30 + 0.010
     for pm in (45.0, 60.0):
         kp = analysis.recommended_kp(FX, delay, pm)
-        assert kp * FX == pytest.approx(math.radians(90 - pm) / delay, rel=REL)   # closed form
+        assert kp * FX == pytest.approx(math.radians(90 - pm) / delay, rel=REL)  # closed form
         assert analysis.margins(kp, FX, delay).phase_margin_deg == pytest.approx(pm, abs=0.1)
         sampled = analysis.recommended_kp(FX, delay, pm, camera_hz=30.0)
         m = analysis.margins_of(analysis.sampled_heading_loop(sampled, FX, 30.0, delay * 30.0))
@@ -206,18 +212,21 @@ def test_recommended_kp_phase_margin():
     assert math.isinf(analysis.recommended_kp(FX, 0.0))
 
 
-@pytest.mark.parametrize("call, word", [
-    (lambda: analysis.heading_loop(-0.01, FX), "kp"),
-    (lambda: analysis.heading_loop(0.01, 0), "fx"),
-    (lambda: analysis.heading_loop(0.01, FX, -0.1), "delay"),
-    (lambda: analysis.heading_loop(0.01, FX, math.nan), "delay"),
-    (lambda: analysis.heading_loop(0.01, FX, 0.1, 0), "pade_order"),
-    (lambda: analysis.sampled_heading_loop(0.01, FX, 0), "camera_hz"),
-    (lambda: analysis.sampled_heading_loop(0.01, FX, 30, -1), "delay_frames"),
-    (lambda: analysis.recommended_kp(FX, 0.04, 90), "min_phase_margin_deg"),
-    (lambda: analysis.recommended_kp(FX, 0.04, -5), "min_phase_margin_deg"),
-    (lambda: analysis.simulate_heading(PController(), 0.1, distance0=0), "distance0"),
-])
+@pytest.mark.parametrize(
+    "call, word",
+    [
+        (lambda: analysis.heading_loop(-0.01, FX), "kp"),
+        (lambda: analysis.heading_loop(0.01, 0), "fx"),
+        (lambda: analysis.heading_loop(0.01, FX, -0.1), "delay"),
+        (lambda: analysis.heading_loop(0.01, FX, math.nan), "delay"),
+        (lambda: analysis.heading_loop(0.01, FX, 0.1, 0), "pade_order"),
+        (lambda: analysis.sampled_heading_loop(0.01, FX, 0), "camera_hz"),
+        (lambda: analysis.sampled_heading_loop(0.01, FX, 30, -1), "delay_frames"),
+        (lambda: analysis.recommended_kp(FX, 0.04, 90), "min_phase_margin_deg"),
+        (lambda: analysis.recommended_kp(FX, 0.04, -5), "min_phase_margin_deg"),
+        (lambda: analysis.simulate_heading(PController(), 0.1, distance0=0), "distance0"),
+    ],
+)
 def test_bad_input_raises_value_error(call, word):
     with pytest.raises(ValueError, match=word):
         call()
@@ -231,6 +240,7 @@ def test_margins_of_needs_a_system():
 
 
 # --- Gain margin against closed-loop poles (many phase crossings: long delays) -------------------
+
 
 def _largest_pole(loop):
     return float(np.max(np.abs(ct.poles(ct.feedback(loop, 1)))))
@@ -264,12 +274,18 @@ DELAY_FRAMES = [0, 1, 2, 3, 5, 8, 10, 12, 14, 15, 16, 18, 19, 20, 22, 24, 26, 28
 def test_sampled_gain_margin_above_one_exactly_when_poles_inside_unit_circle(kp, frames):
     loop = analysis.sampled_heading_loop(kp, FX, 30.0, frames)
     largest = _largest_pole(loop)
-    assert abs(largest - 1) > 1e-6                  # no case sits on the boundary
+    assert abs(largest - 1) > 1e-6  # no case sits on the boundary
     m = analysis.margins_of(loop)
     assert (m.gain_margin > 1) == (largest < 1)
     # And the margin is where the poles reach the unit circle: just inside below it, outside above.
-    assert _largest_pole(analysis.sampled_heading_loop(0.99 * m.gain_margin * kp, FX, 30.0, frames)) < 1
-    assert _largest_pole(analysis.sampled_heading_loop(1.01 * m.gain_margin * kp, FX, 30.0, frames)) > 1
+    assert (
+        _largest_pole(analysis.sampled_heading_loop(0.99 * m.gain_margin * kp, FX, 30.0, frames))
+        < 1
+    )
+    assert (
+        _largest_pole(analysis.sampled_heading_loop(1.01 * m.gain_margin * kp, FX, 30.0, frames))
+        > 1
+    )
 
 
 @pytest.mark.parametrize("frames", [20, 24])
@@ -277,7 +293,7 @@ def test_article_gain_with_long_delay_is_reported_unstable(frames):
     # The reported bug: kp = 0.01 at 20 / 24 frames has a pole at |z| ~ 1.03, yet GM came out 2.16 / 1.81.
     loop = analysis.sampled_heading_loop(0.01, FX, 30.0, frames)
     assert _largest_pole(loop) > 1.02
-    limit = 2 * math.sin(math.pi / (2 * (2 * frames + 1)))   # closed form for K * Ts
+    limit = 2 * math.sin(math.pi / (2 * (2 * frames + 1)))  # closed form for K * Ts
     m = analysis.margins_of(loop)
     assert m.gain_margin == pytest.approx(limit / (0.01 * FX / 30.0), rel=REL)
     assert m.gain_margin < 1
@@ -290,14 +306,17 @@ def test_max_stable_kp_sampled_closed_form_and_bisection(frames):
     hz = 30.0
     kp_max = analysis.max_stable_kp_sampled(FX, hz, frames)
     # z^(N+1) - z^N + K Ts = 0 meets |z| = 1 first at K Ts = 2 sin(pi / (2 (2N + 1))).
-    assert kp_max * FX / hz == pytest.approx(2 * math.sin(math.pi / (2 * (2 * frames + 1))), rel=REL)
+    assert kp_max * FX / hz == pytest.approx(
+        2 * math.sin(math.pi / (2 * (2 * frames + 1))), rel=REL
+    )
     assert kp_max == pytest.approx(_bisect_sampled_limit(FX, hz, frames), rel=REL)
 
 
 @pytest.mark.parametrize("frames", [0.3, 1.3, 2.7, 9.5, 19.5, 29.9])
 def test_max_stable_kp_sampled_fractional_delay_matches_bisection(frames):
     assert analysis.max_stable_kp_sampled(FX, 30.0, frames) == pytest.approx(
-        _bisect_sampled_limit(FX, 30.0, frames), rel=REL)
+        _bisect_sampled_limit(FX, 30.0, frames), rel=REL
+    )
 
 
 @pytest.mark.parametrize("delay", [0.01, 0.05, 0.1, 0.3, 1.0])
@@ -317,7 +336,8 @@ def test_gain_margin_of_a_loop_that_lower_gain_cannot_stabilise():
     # State space is accepted too (same loop as the article's sampled integrator at 20 frames).
     loop = analysis.sampled_heading_loop(0.01, FX, 30.0, 20)
     assert analysis.margins_of(ct.ss(loop)).gain_margin == pytest.approx(
-        analysis.margins_of(loop).gain_margin, rel=1e-6)
+        analysis.margins_of(loop).gain_margin, rel=1e-6
+    )
 
 
 @pytest.mark.parametrize("fraction, limit", [(0.3, 1 / 0.3), (0.7, 1 / 0.7)])
@@ -346,9 +366,14 @@ def test_gain_margin_is_continuous_through_the_stability_limit():
     from scipy.optimize import brentq
 
     def margin(frames):
-        return analysis.margins_of(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)).gain_margin
+        return analysis.margins_of(
+            analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)
+        ).gain_margin
+
     frames = brentq(lambda d: margin(d) - 1, 2, 14, xtol=1e-12)
-    assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)) == pytest.approx(1.0, abs=1e-6)
+    assert _largest_pole(
+        analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames)
+    ) == pytest.approx(1.0, abs=1e-6)
     assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames - 0.01)) < 1
     assert _largest_pole(analysis.sampled_heading_loop(0.02, FX / 2, 30.0, frames + 0.01)) > 1
     grid = np.linspace(frames - 1e-6, frames + 1e-6, 21)

@@ -86,7 +86,8 @@ def test_q1_camera_transform_matches_the_model(world):
     assert np.allclose(composed.rotation, truth.rotation, atol=1e-9)
     assert np.allclose(composed.translation, truth.translation, atol=1e-9)
     assert camera.Q1_BASE_FROM_LINK.translation[2] + world.wheel_radius == pytest.approx(
-        float(truth.translation[2]))
+        float(truth.translation[2])
+    )
     pose = world.robot_pose()
     planar = Transform.planar(pose.x, pose.y, pose.yaw, world.wheel_radius)
     assert np.allclose(planar.rotation, world_from_base.rotation, atol=1e-6)
@@ -126,9 +127,16 @@ def test_dropout_and_range(world):
     assert np.isposinf(world.render_depth()[0]).all()  # the top row sees the sky
 
 
-@pytest.mark.parametrize("kwargs, error", [
-    ({"noise": -0.1}, ValueError), ({"dropout": 1.0}, ValueError), ({"noise": "x"}, TypeError),
-    ({"max_range": 1.0, "min_range": 2.0}, ValueError), ({"seed": 1.5}, TypeError)])
+@pytest.mark.parametrize(
+    "kwargs, error",
+    [
+        ({"noise": -0.1}, ValueError),
+        ({"dropout": 1.0}, ValueError),
+        ({"noise": "x"}, TypeError),
+        ({"max_range": 1.0, "min_range": 2.0}, ValueError),
+        ({"seed": 1.5}, TypeError),
+    ],
+)
 def test_render_depth_rejects_bad_arguments(world, kwargs, error):
     with pytest.raises(error, match=next(iter(kwargs))):
         world.render_depth(**kwargs)

@@ -40,19 +40,25 @@ def test_check_mode_reports_a_stale_exercise_and_generation_fixes_it(tmp_path, c
 
 
 def test_a_region_becomes_the_placeholder_at_its_indentation_and_nothing_else_changes():
-    source = ("def f(x):\n    \"\"\"Doc.\"\"\"\n    ### BEGIN SOLUTION\n    y = x + 1\n    return y\n"
-              "    ### END SOLUTION\n\n\nLIMIT = 3\n### BEGIN SOLUTION\nanswer = 42\n### END SOLUTION")
+    source = (
+        'def f(x):\n    """Doc."""\n    ### BEGIN SOLUTION\n    y = x + 1\n    return y\n'
+        "    ### END SOLUTION\n\n\nLIMIT = 3\n### BEGIN SOLUTION\nanswer = 42\n### END SOLUTION"
+    )
     assert exercises.strip_solutions(source) == (
-        "def f(x):\n    \"\"\"Doc.\"\"\"\n    # YOUR CODE HERE\n    raise NotImplementedError()\n"
-        "\n\nLIMIT = 3\n# YOUR CODE HERE\nraise NotImplementedError()")
+        'def f(x):\n    """Doc."""\n    # YOUR CODE HERE\n    raise NotImplementedError()\n'
+        "\n\nLIMIT = 3\n# YOUR CODE HERE\nraise NotImplementedError()"
+    )
     assert exercises.strip_solutions("x = 1\n") == "x = 1\n"
 
 
-@pytest.mark.parametrize("source, message", [
-    ("### BEGIN SOLUTION\nx = 1\n", "never closed"),
-    ("x = 1\n### END SOLUTION\n", "without BEGIN"),
-    ("### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION\n", "inside another"),
-])
+@pytest.mark.parametrize(
+    "source, message",
+    [
+        ("### BEGIN SOLUTION\nx = 1\n", "never closed"),
+        ("x = 1\n### END SOLUTION\n", "without BEGIN"),
+        ("### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION\n", "inside another"),
+    ],
+)
 def test_unbalanced_markers_are_errors_that_say_where(source, message):
     with pytest.raises(ValueError, match=message):
         exercises.strip_solutions(source, "cell 3")
@@ -70,8 +76,11 @@ def test_generated_exercise_differs_from_its_solution_only_in_regions_and_output
             assert ours.outputs == [] and ours.execution_count is None
         if _has_region(theirs.source):
             assert not _has_region(ours.source)
-            assert ("raise NotImplementedError()" in ours.source if ours.cell_type == "code"
-                    else "_YOUR ANSWER HERE_" in ours.source)
+            assert (
+                "raise NotImplementedError()" in ours.source
+                if ours.cell_type == "code"
+                else "_YOUR ANSWER HERE_" in ours.source
+            )
         else:
             assert ours.source == theirs.source
 
@@ -81,9 +90,19 @@ def test_each_graded_function_is_a_solution_region_with_a_selfcheck(solution_pat
     solution = nbformat.read(str(solution_path), as_version=4)
     assert solution.metadata["q1course"]["exercise"] == solution_path.stem in LESSONS
     code = [c for c in solution.cells if c.cell_type == "code"]
-    assert all(c.outputs or c.execution_count for c in code if c.source.strip()), "solutions are committed executed"
+    assert all(c.outputs or c.execution_count for c in code if c.source.strip()), (
+        "solutions are committed executed"
+    )
     for task in tasks_of(solution_path.stem):
-        definition = [c for c in code if f"def {task.function}(" in c.source or f"class {task.function}" in c.source]
+        definition = [
+            c
+            for c in code
+            if f"def {task.function}(" in c.source or f"class {task.function}" in c.source
+        ]
         assert len(definition) == 1 and _has_region(definition[0].source), task.id
-        checks = [c for c in code if c.metadata.get("q1course", {}).get("selfcheck") and task.function in c.source]
+        checks = [
+            c
+            for c in code
+            if c.metadata.get("q1course", {}).get("selfcheck") and task.function in c.source
+        ]
         assert checks, f"{task.id} has no self-check cell"

@@ -23,8 +23,9 @@ def test_step_response_on_a_distractor_world_keeps_the_props_around_the_ball(see
 
 
 def test_run_many_gives_the_episodes_of_a_fresh_world_per_seed():
-    episodes = experiments.run_many("moving", [3, 1], duration=1.0, width=80, height=60,
-                                    latency_frames=1.3)
+    episodes = experiments.run_many(
+        "moving", [3, 1], duration=1.0, width=80, height=60, latency_frames=1.3
+    )
     assert [e.seed for e in episodes] == [3, 1]
     for episode in episodes:
         with World(seed=episode.seed, scenario="moving", width=80, height=60) as w:

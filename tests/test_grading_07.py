@@ -23,8 +23,12 @@ def test_solution_full_marks_exercise_zero(tmp_path):
         notebook = f"{LESSON}.ipynb"
         (tmp_path / "submissions" / name / notebook).symlink_to(ROOT / folder / notebook)
     out = tmp_path / "gradebook.csv"
-    assert batch.main([str(tmp_path / "submissions"), "--out", str(out), "--jobs", "2",
-                       "--lessons", LESSON]) == 0
+    assert (
+        batch.main(
+            [str(tmp_path / "submissions"), "--out", str(out), "--jobs", "2", "--lessons", LESSON]
+        )
+        == 0
+    )
     with open(out, newline="") as handle:
         rows = {row["student"]: row for row in csv.DictReader(handle)}
     feedback = (tmp_path / "gradebook_feedback" / "solution.txt").read_text()
@@ -66,18 +70,25 @@ def _surface_mean(points, radius):
 
 def _caller(functions):
     """The grader's caller, without a kernel: inputs and results cross the same JSON wire."""
+
     def call(name, args, timeout=None, instantiate=False):
-        decoded = [prelude.decode(json.loads(json.dumps(prelude.encode(a))), live=True) for a in args]
+        decoded = [
+            prelude.decode(json.loads(json.dumps(prelude.encode(a))), live=True) for a in args
+        ]
         value = functions[name](*decoded)
         return "ok", prelude.decode(json.loads(json.dumps(prelude.encode(value))))
+
     return call
 
 
-@pytest.mark.parametrize("task_id, right, wrong", [
-    ("07.backproject", _backproject, _y_up),
-    ("07.pick_ball_cluster", _pick, _pick_counting_noise),
-    ("07.ball_position", _centre, _surface_mean),
-])
+@pytest.mark.parametrize(
+    "task_id, right, wrong",
+    [
+        ("07.backproject", _backproject, _y_up),
+        ("07.pick_ball_cluster", _pick, _pick_counting_noise),
+        ("07.ball_position", _centre, _surface_mean),
+    ],
+)
 def test_a_wrong_answer_loses_the_tasks_points(task_id, right, wrong):
     task = next(t for t in tasks_of(LESSON) if t.id == task_id)
     good = task.grade(_caller({task.function: right}))

@@ -18,30 +18,44 @@ SOLUTION = ROOT / "solutions" / f"{LESSON}.ipynb"
 # One wrong layer per rule: (student, text in the solution's class cell, replacement).
 WRONG = {
     "no_clamp": (
-        ("            v = min(max(command.linear_x, -self.max_linear), self.max_linear)\n"
-         "            w = min(max(command.angular_z, -self.max_angular), self.max_angular)\n"),
-        "            v, w = command.linear_x, command.angular_z\n"),
-    "no_ramp": ("        limits = (self.max_linear_accel * dt, self.max_angular_accel * dt)\n",
-                "        limits = (1e9, 1e9)\n"),
+        (
+            "            v = min(max(command.linear_x, -self.max_linear), self.max_linear)\n"
+            "            w = min(max(command.angular_z, -self.max_angular), self.max_angular)\n"
+        ),
+        "            v, w = command.linear_x, command.angular_z\n",
+    ),
+    "no_ramp": (
+        "        limits = (self.max_linear_accel * dt, self.max_angular_accel * dt)\n",
+        "        limits = (1e9, 1e9)\n",
+    ),
     "no_watchdog": (
         "        stale = self.last_command is None or t - self.last_command > self.timeout\n",
-        "        stale = self.last_command is None\n"),
-    "estop_not_latched": ("            self.last_command = t\n",
-                          "            self.last_command = t\n            self.stopped = False\n"),
+        "        stale = self.last_command is None\n",
+    ),
+    "estop_not_latched": (
+        "            self.last_command = t\n",
+        "            self.last_command = t\n            self.stopped = False\n",
+    ),
     "uses_reference": (
         "class SafetyLayer:\n",
-        "import q1course.safety\n\n\nclass SafetyLayer(q1course.safety.SafetyLayer):\n"),
+        "import q1course.safety\n\n\nclass SafetyLayer(q1course.safety.SafetyLayer):\n",
+    ),
 }
-LOSES = {"no_clamp": {"08.clamp"}, "no_ramp": {"08.acceleration"},
-         "no_watchdog": {"08.watchdog", "08.in_the_loop"}, "estop_not_latched": {"08.estop"},
-         "uses_reference": {t.id for t in tasks_of(LESSON)}}
+LOSES = {
+    "no_clamp": {"08.clamp"},
+    "no_ramp": {"08.acceleration"},
+    "no_watchdog": {"08.watchdog", "08.in_the_loop"},
+    "estop_not_latched": {"08.estop"},
+    "uses_reference": {t.id for t in tasks_of(LESSON)},
+}
 ISOLATED = {"no_watchdog", "estop_not_latched"}  # every other task keeps full marks
 
 
 def _variant(old, new):
     notebook = nbformat.read(str(SOLUTION), as_version=4)
-    cell = next(c for c in notebook.cells
-                if c.cell_type == "code" and "class SafetyLayer" in c.source)
+    cell = next(
+        c for c in notebook.cells if c.cell_type == "code" and "class SafetyLayer" in c.source
+    )
     assert old in cell.source, old
     cell.source = cell.source.replace(old, new)
     return notebook

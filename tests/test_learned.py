@@ -154,8 +154,18 @@ def test_bad_inputs_get_clear_errors(tmp_path, detector):
 
 def test_data_loop_records_true_failures_and_retrains(small_frames):
     kwargs = {"hidden": (6,), "samples_per_frame": 200, "max_iter": 5}
-    model, history = learned.data_loop(small_frames, rounds=1, episodes=1, seed=3, duration=2.0,
-                                       camera_hz=5.0, max_added=5, width=160, height=120, **kwargs)
+    model, history = learned.data_loop(
+        small_frames,
+        rounds=1,
+        episodes=1,
+        seed=3,
+        duration=2.0,
+        camera_hz=5.0,
+        max_added=5,
+        width=160,
+        height=120,
+        **kwargs,
+    )
     assert [r.round for r in history] == [0, 1]
     assert all(r.frames == 10 for r in history)  # 2 s at 5 Hz
     assert history[0].training_frames == len(small_frames)

@@ -13,8 +13,11 @@ from q1course.vision import Target
 
 
 def _signature_defaults(function):
-    return {name: p.default for name, p in inspect.signature(function).parameters.items()
-            if p.default is not inspect.Parameter.empty}
+    return {
+        name: p.default
+        for name, p in inspect.signature(function).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
 
 
 # --- the shipped file against the code ---------------------------------------------------------
@@ -22,14 +25,22 @@ def test_the_shipped_file_holds_the_codes_defaults():
     shipped = params.load()
     detector = _signature_defaults(vision.find_target)
     assert shipped.color_detector == {
-        "lower1": list(vision.RED[0].lower), "upper1": list(vision.RED[0].upper),
-        "lower2": list(vision.RED[1].lower), "upper2": list(vision.RED[1].upper),
-        "kernel_size": detector["kernel_size"], "min_area": detector["min_area"]}
+        "lower1": list(vision.RED[0].lower),
+        "upper1": list(vision.RED[0].upper),
+        "lower2": list(vision.RED[1].lower),
+        "upper2": list(vision.RED[1].upper),
+        "kernel_size": detector["kernel_size"],
+        "min_area": detector["min_area"],
+    }
     built = PController()  # None defaults resolved by the controller itself
-    expected = {name: value for name, value in _signature_defaults(PController).items()
-                if value is not None}
-    expected.update(search_rate=built.search_rate, image_center_x=built.image_center_x,
-                    stop_area=0.0 if built.stop_area is None else built.stop_area)
+    expected = {
+        name: value for name, value in _signature_defaults(PController).items() if value is not None
+    }
+    expected.update(
+        search_rate=built.search_rate,
+        image_center_x=built.image_center_x,
+        stop_area=0.0 if built.stop_area is None else built.stop_area,
+    )
     assert shipped.simple_controller == expected
     assert shipped.safety_layer == _signature_defaults(SafetyLayer)
     assert shipped.simple_controller == params.defaults().simple_controller
@@ -43,7 +54,8 @@ def test_the_shipped_file_has_the_layout_of_a_ros2_parameters_file():
         for name, value in section["ros__parameters"].items():
             assert name == name.lower() and " " not in name  # snake_case, as nodes declare them
             assert isinstance(value, (int, float, str)) or (
-                isinstance(value, list) and all(isinstance(v, int) for v in value))
+                isinstance(value, list) and all(isinstance(v, int) for v in value)
+            )
             # ROS 2 is strict about types: a double must be written as a float, not 30
             if params.SPEC[node][name].type == "double":
                 assert isinstance(value, float), f"{node}.{name}"
@@ -56,8 +68,14 @@ def test_built_stages_behave_like_the_default_ones():
         assert shipped.controller()(target) == PController()(target)
     assert shipped.controller()(None) == PController()(None)
     from q1course.grading import scenes
-    bgr = scenes.draw({"size": [120, 160], "background": [110, 110, 110],
-                       "shapes": [{"circle": [40, 60, 18], "bgr": [30, 30, 220]}]})
+
+    bgr = scenes.draw(
+        {
+            "size": [120, 160],
+            "background": [110, 110, 110],
+            "shapes": [{"circle": [40, 60, 18], "bgr": [30, 30, 220]}],
+        }
+    )
     assert shipped.detector()(bgr) == vision.find_target(bgr)
     layer = shipped.safety()
     assert (layer.max_linear, layer.timeout) == (0.2, 0.5)
@@ -68,23 +86,48 @@ def _file(node, body):
     return f"{node}:\n  ros__parameters:\n    v_slow: 0.05\n{body}"
 
 
-@pytest.mark.parametrize("node, body, key, words", [
-    ("simple_controller", "    kq: 0.02\n", "simple_controller.kq", ["unknown", "kp"]),
-    ("simple_controller", "    kp: 5.0\n", "simple_controller.kp", ["5.0", "(0, 1]", "rad/s"]),
-    ("simple_controller", "    kp: -0.01\n", "simple_controller.kp", ["-0.01", "(0, 1]"]),
-    ("simple_controller", "    kp: fast\n", "simple_controller.kp", ["'fast'", "str", "double"]),
-    ("simple_controller", "    center_tolerance: 30\n", "simple_controller.center_tolerance",
-     ["30", "integer", "30.0", "[0, 4096]"]),
-    ("simple_controller", "    image_width: 640.0\n", "simple_controller.image_width",
-     ["640.0", "not an integer", "[16, 4096]"]),
-    ("simple_controller", "    on_lost: spin\n", "simple_controller.on_lost",
-     ["'spin'", "'search'", "'stop'"]),
-    ("safety_layer", "    timeout: .nan\n", "safety_layer.timeout", ["nan", "(0, 10] s"]),
-    ("safety_layer", "    max_linear: 0.0\n", "safety_layer.max_linear", ["0.0", "(0, 1] m/s"]),
-    ("color_detector", "    lower1: [0, 300, 100]\n", "color_detector.lower1", ["300", "[0, 255]"]),
-    ("color_detector", "    upper2: [179, 255]\n", "color_detector.upper2", ["3 integers"]),
-    ("color_detector", "    kernel_size: 4\n", "color_detector.kernel_size", ["4", "odd"]),
-])
+@pytest.mark.parametrize(
+    "node, body, key, words",
+    [
+        ("simple_controller", "    kq: 0.02\n", "simple_controller.kq", ["unknown", "kp"]),
+        ("simple_controller", "    kp: 5.0\n", "simple_controller.kp", ["5.0", "(0, 1]", "rad/s"]),
+        ("simple_controller", "    kp: -0.01\n", "simple_controller.kp", ["-0.01", "(0, 1]"]),
+        (
+            "simple_controller",
+            "    kp: fast\n",
+            "simple_controller.kp",
+            ["'fast'", "str", "double"],
+        ),
+        (
+            "simple_controller",
+            "    center_tolerance: 30\n",
+            "simple_controller.center_tolerance",
+            ["30", "integer", "30.0", "[0, 4096]"],
+        ),
+        (
+            "simple_controller",
+            "    image_width: 640.0\n",
+            "simple_controller.image_width",
+            ["640.0", "not an integer", "[16, 4096]"],
+        ),
+        (
+            "simple_controller",
+            "    on_lost: spin\n",
+            "simple_controller.on_lost",
+            ["'spin'", "'search'", "'stop'"],
+        ),
+        ("safety_layer", "    timeout: .nan\n", "safety_layer.timeout", ["nan", "(0, 10] s"]),
+        ("safety_layer", "    max_linear: 0.0\n", "safety_layer.max_linear", ["0.0", "(0, 1] m/s"]),
+        (
+            "color_detector",
+            "    lower1: [0, 300, 100]\n",
+            "color_detector.lower1",
+            ["300", "[0, 255]"],
+        ),
+        ("color_detector", "    upper2: [179, 255]\n", "color_detector.upper2", ["3 integers"]),
+        ("color_detector", "    kernel_size: 4\n", "color_detector.kernel_size", ["4", "odd"]),
+    ],
+)
 def test_a_bad_value_is_named_with_its_value_range_and_line(node, body, key, words):
     first = {"color_detector": "kernel_size: 5", "safety_layer": "timeout: 0.5"}
     text = _file(node, body).replace("v_slow: 0.05", first.get(node, "v_slow: 0.05"))
@@ -108,8 +151,9 @@ def test_an_unknown_node_or_layout_is_named():
 
 def test_cross_checks_between_parameters():
     with pytest.raises(params.ParameterError, match=r"image_center_x = 400.0 .*image_width = 320"):
-        params.loads(_file("simple_controller",
-                           "    image_width: 320\n    image_center_x: 400.0\n"))
+        params.loads(
+            _file("simple_controller", "    image_width: 320\n    image_center_x: 400.0\n")
+        )
     with pytest.raises(params.ParameterError, match=r"search_rate = 0.8 .*max_angular = 0.5"):
         params.loads(_file("simple_controller", "    max_angular: 0.5\n    search_rate: 0.8\n"))
 
@@ -118,8 +162,9 @@ def test_missing_keys_keep_their_defaults_and_replace_validates():
     only_kp = params.loads("simple_controller:\n  ros__parameters:\n    kp: 0.02\n")
     assert only_kp.simple_controller["kp"] == 0.02
     assert only_kp.safety_layer == params.defaults().safety_layer
-    small = params.load().replace("simple_controller", kp=0.02, image_width=320,
-                                  image_center_x=160.0, center_tolerance=15.0)
+    small = params.load().replace(
+        "simple_controller", kp=0.02, image_width=320, image_center_x=160.0, center_tolerance=15.0
+    )
     assert small.controller().image_width == 320 and small.simple_controller["v_fast"] == 0.2
     with pytest.raises(params.ParameterError, match=r"safety_layer.timeout = -1.0"):
         small.replace("safety_layer", timeout=-1.0)

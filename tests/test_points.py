@@ -71,8 +71,9 @@ def test_remove_floor_ignores_a_bigger_wall():
     # A wall 1 m ahead with more points than the floor patch: RANSAC alone would pick the wall.
     rng = np.random.default_rng(2)
     wall = np.column_stack((rng.uniform(-1, 1, 3000), rng.uniform(-0.5, 0.06, 3000), np.ones(3000)))
-    floor = np.column_stack((rng.uniform(-1, 1, 1000), np.full(1000, 0.068),
-                             rng.uniform(0.2, 0.95, 1000)))
+    floor = np.column_stack(
+        (rng.uniform(-1, 1, 1000), np.full(1000, 0.068), rng.uniform(0.2, 0.95, 1000))
+    )
     both = np.vstack((wall, floor))
     model, _ = points.point_cloud(both).segment_plane(0.01, 3, 50)
     assert abs(model[2]) > 0.99  # plain RANSAC: the wall z = 1
@@ -107,8 +108,10 @@ def test_find_ball_3d_within_2_cm_up_to_1_5_m(width, height):
         for distance in (0.25, 0.5, 0.8, 1.1, 1.5):
             for bearing in (-0.35, 0.0, 0.35):
                 w.place_robot(0.2, -0.1, 0.4)
-                w.place_ball(0.2 + distance * math.cos(0.4 + bearing),
-                             -0.1 + distance * math.sin(0.4 + bearing))
+                w.place_ball(
+                    0.2 + distance * math.cos(0.4 + bearing),
+                    -0.1 + distance * math.sin(0.4 + bearing),
+                )
                 ball = points.find_ball_3d(w.render(), w.render_depth(), w.intrinsics)
                 errors.append(np.linalg.norm(ball.camera_xyz - _camera_truth(w)))
                 assert ball.distance == pytest.approx(w.ball_distance(), abs=0.02)
@@ -158,11 +161,15 @@ def test_pick_ball_cluster():
 
 
 def test_downsample_carries_the_red_share():
-    cloud = np.array([[0.001, 0.001, 0.001], [0.002, 0.002, 0.002], [0.003, 0.001, 0.001],
-                      [0.5, 0.5, 0.5]])
+    cloud = np.array(
+        [[0.001, 0.001, 0.001], [0.002, 0.002, 0.002], [0.003, 0.001, 0.001], [0.5, 0.5, 0.5]]
+    )
     kept, red = points.downsample(cloud, 0.01, np.array([True, True, False, False]))
     order = np.argsort(kept[:, 0])
-    assert np.allclose(kept[order[0]], cloud[:3].mean(axis=0)) and red[order].tolist() == [True, False]
+    assert np.allclose(kept[order[0]], cloud[:3].mean(axis=0)) and red[order].tolist() == [
+        True,
+        False,
+    ]
 
 
 def test_bad_input_gets_a_clear_error(world):
@@ -208,11 +215,13 @@ def test_depth_detector_and_the_loop_stop_at_a_measured_distance():
         u, v = camera.project(_camera_truth(w), w.intrinsics)
         assert abs(target.x - u) < 1 and abs(target.y - v) < 1
         controller = StopAtDistance(article_controller(w.intrinsics), 0.25)
-        episode = loop.follow(w, detector=detector, controller=controller, duration=10.0,
-                              camera_hz=15.0)
+        episode = loop.follow(
+            w, detector=detector, controller=controller, duration=10.0, camera_hz=15.0
+        )
     assert not episode.reached and abs(episode.distance[-1] - 0.25) < 0.03
     assert episode.linear_x[-1] == 0
     # Lesson 4's area rule: pi (fx R / d)^2 with d from the lens, 8.5 cm ahead of the centre.
     fx = w.intrinsics.fx
     assert depth_loop.blob_stop_area(w.intrinsics, 0.25) == pytest.approx(
-        math.pi * (fx * 0.04 / 0.165) ** 2)
+        math.pi * (fx * 0.04 / 0.165) ** 2
+    )

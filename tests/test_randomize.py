@@ -72,8 +72,11 @@ def test_colour_temperature_matches_the_black_body_order():
 def test_warm_light_tints_the_rendered_image(world):
     warm, _ = _show(world, Conditions(colour_temperature=2200))
     cool, _ = _show(world, Conditions(colour_temperature=10000))
-    ratio = lambda img: img[..., 2].mean() / max(img[..., 0].mean(), 1)  # red over blue
-    assert ratio(warm) > 1.5 * ratio(cool)
+
+    def red_over_blue(img):
+        return img[..., 2].mean() / max(img[..., 0].mean(), 1)
+
+    assert red_over_blue(warm) > 1.5 * red_over_blue(cool)
 
 
 def test_defaults_restore_the_unrandomised_world(world):

@@ -36,8 +36,12 @@ def _tree(path):
 
 def _calls(tree, name):
     """Every call in ``tree`` of a function or method called ``name``."""
-    return [node for node in ast.walk(tree) if isinstance(node, ast.Call) and (
-        getattr(node.func, "id", None) == name or getattr(node.func, "attr", None) == name)]
+    return [
+        node
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        and (getattr(node.func, "id", None) == name or getattr(node.func, "attr", None) == name)
+    ]
 
 
 def _keywords(call):
@@ -47,23 +51,42 @@ def _keywords(call):
 # --- the files -------------------------------------------------------------------------------
 def test_the_package_has_the_articles_files(package):
     files = sorted(str(p.relative_to(package)) for p in package.rglob("*") if p.is_file())
-    assert files == ["README.md", "config/q1_follower.yaml", "launch/color_follower.launch.py",
-                     "package.xml", "q1_color_follower/__init__.py",
-                     "q1_color_follower/color_detector.py",
-                     "q1_color_follower/simple_controller.py", "resource/q1_color_follower",
-                     "setup.cfg", "setup.py"]
+    assert files == [
+        "README.md",
+        "config/q1_follower.yaml",
+        "launch/color_follower.launch.py",
+        "package.xml",
+        "q1_color_follower/__init__.py",
+        "q1_color_follower/color_detector.py",
+        "q1_color_follower/simple_controller.py",
+        "resource/q1_color_follower",
+        "setup.cfg",
+        "setup.py",
+    ]
     assert package == package.parent.parent / "src" / PACKAGE
     assert (package / "resource" / PACKAGE).read_bytes() == b""  # the ament index marker
     for path in package.rglob("*.py"):
         compile(path.read_text(), str(path), "exec")  # every Python file compiles
     # The parameters file is lesson 8's, byte for byte.
     assert (package / "config" / "q1_follower.yaml").read_bytes() == (
-        params.DEFAULT_PATH.read_bytes())
+        params.DEFAULT_PATH.read_bytes()
+    )
 
 
-_DEPENDENCY_TAGS = {"build_depend", "build_export_depend", "buildtool_depend",
-                    "buildtool_export_depend", "exec_depend", "depend", "doc_depend",
-                    "test_depend", "conflict", "replace", "group_depend", "member_of_group"}
+_DEPENDENCY_TAGS = {
+    "build_depend",
+    "build_export_depend",
+    "buildtool_depend",
+    "buildtool_export_depend",
+    "exec_depend",
+    "depend",
+    "doc_depend",
+    "test_depend",
+    "conflict",
+    "replace",
+    "group_depend",
+    "member_of_group",
+}
 _HEAD = ["name", "version", "description", "maintainer", "license"]
 
 
@@ -78,7 +101,8 @@ def test_package_xml_follows_format_3(package):
     assert tags.count("name") == tags.count("version") == tags.count("description") == 1
     assert "maintainer" in tags and "license" in tags
     assert max(tags.index(t) for t in tags if t in _HEAD) < min(
-        tags.index(t) for t in tags if t in _DEPENDENCY_TAGS)
+        tags.index(t) for t in tags if t in _DEPENDENCY_TAGS
+    )
     assert tags[-1] == "export"
     assert set(tags) <= set(_HEAD) | {"url", "author", "export"} | _DEPENDENCY_TAGS
     name = root.findtext("name")
@@ -92,8 +116,9 @@ def test_package_xml_follows_format_3(package):
     assert [e.text for e in root.findall("buildtool_depend")] == ["ament_python"]
     runtime = [e.text for e in root if e.tag in ("depend", "exec_depend")]
     assert len(runtime) == len(set(runtime))
-    assert {"rclpy", "cv_bridge", "sensor_msgs", "geometry_msgs", "launch",
-            "launch_ros"} <= set(runtime)
+    assert {"rclpy", "cv_bridge", "sensor_msgs", "geometry_msgs", "launch", "launch_ros"} <= set(
+        runtime
+    )
 
 
 # What each imported top-level module is called as a ROS dependency (rosdep key).
@@ -135,7 +160,10 @@ def test_setup_py_declares_the_articles_data_files_and_entry_points(package, set
     kw = setup_kwargs
     root = ElementTree.parse(package / "package.xml").getroot()
     assert (kw["name"], kw["version"], kw["license"]) == (
-        PACKAGE, root.findtext("version"), "Apache-2.0")
+        PACKAGE,
+        root.findtext("version"),
+        "Apache-2.0",
+    )
     assert kw["packages"] == [PACKAGE]
     data = dict(kw["data_files"])
     assert data["share/ament_index/resource_index/packages"] == [f"resource/{PACKAGE}"]
@@ -144,15 +172,19 @@ def test_setup_py_declares_the_articles_data_files_and_entry_points(package, set
     assert data[f"share/{PACKAGE}/config"] == ["config/q1_follower.yaml"]
     for files in data.values():
         assert all((package / f).is_file() for f in files)
-    scripts = dict(line.replace(" ", "").split("=") for line in
-                   kw["entry_points"]["console_scripts"])
-    assert scripts == {"color_detector": f"{PACKAGE}.color_detector:main",
-                       "simple_controller": f"{PACKAGE}.simple_controller:main"}
+    scripts = dict(
+        line.replace(" ", "").split("=") for line in kw["entry_points"]["console_scripts"]
+    )
+    assert scripts == {
+        "color_detector": f"{PACKAGE}.color_detector:main",
+        "simple_controller": f"{PACKAGE}.simple_controller:main",
+    }
     for target in scripts.values():  # each entry point names a top-level function main(args)
         module, function = target.split(":")
         tree = _tree(package / (module.replace(".", "/") + ".py"))
-        (main_def,) = [n for n in tree.body if isinstance(n, ast.FunctionDef)
-                       and n.name == function]
+        (main_def,) = [
+            n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == function
+        ]
         assert [a.arg for a in main_def.args.args] == ["args"]
 
 
@@ -165,16 +197,19 @@ def test_setup_cfg_installs_the_scripts_where_ros2_run_looks(package):
 
 def test_launch_file_starts_both_nodes_with_the_parameters_file(package, setup_kwargs):
     tree = _tree(package / "launch" / "color_follower.launch.py")
-    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
-               for n in tree.body)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
+        for n in tree.body
+    )
     (share,) = _calls(tree, "get_package_share_directory")
     assert ast.literal_eval(share.args[0]) == PACKAGE
     (join,) = [c for c in _calls(tree, "join") if share in c.args]
     assert [ast.literal_eval(a) for a in join.args[1:]] == ["config", "q1_follower.yaml"]
     nodes = _calls(tree, "Node")
     assert len(nodes) == 2
-    scripts = {line.split("=")[0].strip() for line in
-               setup_kwargs["entry_points"]["console_scripts"]}
+    scripts = {
+        line.split("=")[0].strip() for line in setup_kwargs["entry_points"]["console_scripts"]
+    }
     started = set()
     for node in nodes:
         kw = _keywords(node)
@@ -186,8 +221,11 @@ def test_launch_file_starts_both_nodes_with_the_parameters_file(package, setup_k
         assert passed[0] == "config"  # the parameters file, first
     assert started == scripts
     # The safety section goes to simple_controller under the prefix its node declares.
-    prefixes = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
-                and n.value == ros2_nodes.SAFETY_PREFIX]
+    prefixes = [
+        n.value
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Constant) and n.value == ros2_nodes.SAFETY_PREFIX
+    ]
     assert prefixes == [ros2_nodes.SAFETY_PREFIX]
     names = [ast.literal_eval(c.args[0]) for c in _calls(tree, "DeclareLaunchArgument")]
     assert names == ["use_sim_time"]
@@ -197,23 +235,26 @@ def _node_facts(path):
     tree = _tree(path)
     init = [c for c in _calls(tree, "__init__") if isinstance(c.func.value, ast.Call)]
     declared = [ast.literal_eval(c.args[0]) for c in _calls(tree, "declared_parameters")]
-    subscriptions = [(c.args[0].id, ast.literal_eval(c.args[1]), ast.literal_eval(c.args[3]))
-                     for c in _calls(tree, "create_subscription")]
-    publishers = [(c.args[0].id, ast.literal_eval(c.args[1]), ast.literal_eval(c.args[2]))
-                  for c in _calls(tree, "create_publisher")]
-    imported = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
-                for a in n.names}
+    subscriptions = [
+        (c.args[0].id, ast.literal_eval(c.args[1]), ast.literal_eval(c.args[3]))
+        for c in _calls(tree, "create_subscription")
+    ]
+    publishers = [
+        (c.args[0].id, ast.literal_eval(c.args[1]), ast.literal_eval(c.args[2]))
+        for c in _calls(tree, "create_publisher")
+    ]
+    imported = {
+        (n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names
+    }
     return ast.literal_eval(init[0].args[0]), declared, subscriptions, publishers, imported
 
 
 def test_nodes_have_the_articles_names_topics_and_queues(package):
-    name, declared, subs, pubs, imported = _node_facts(
-        package / PACKAGE / "color_detector.py")
+    name, declared, subs, pubs, imported = _node_facts(package / PACKAGE / "color_detector.py")
     assert (name, declared) == ("color_detector", ["color_detector"])
     assert subs == [("Image", "/camera/image_raw", 10)]
     assert pubs[0] == ("PointStamped", "/target_position", 10)
-    name, declared, subs, pubs, imported2 = _node_facts(
-        package / PACKAGE / "simple_controller.py")
+    name, declared, subs, pubs, imported2 = _node_facts(package / PACKAGE / "simple_controller.py")
     assert (name, declared) == ("simple_controller", ["simple_controller"])
     assert subs[0] == ("PointStamped", "/target_position", 10)
     assert pubs == [("Twist", "/cmd_vel", 10)]
@@ -224,16 +265,25 @@ def test_nodes_have_the_articles_names_topics_and_queues(package):
 
 
 def test_nodes_call_only_what_the_cores_have(package):
-    for path, core in ((package / PACKAGE / "color_detector.py", ros2_nodes.ColorDetectorCore),
-                       (package / PACKAGE / "simple_controller.py",
-                        ros2_nodes.SimpleControllerCore)):
+    for path, core in (
+        (package / PACKAGE / "color_detector.py", ros2_nodes.ColorDetectorCore),
+        (package / PACKAGE / "simple_controller.py", ros2_nodes.SimpleControllerCore),
+    ):
         tree = _tree(path)
-        used = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)
-                and isinstance(n.value, ast.Attribute) and n.value.attr == "core"}
+        used = {
+            n.attr
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Attribute)
+            and isinstance(n.value, ast.Attribute)
+            and n.value.attr == "core"
+        }
         assert used and all(hasattr(core(), name) for name in used), used
     tree = _tree(package / PACKAGE / "color_detector.py")
-    stamped = [n for n in ast.walk(tree) if isinstance(n, ast.Assign)
-               and ast.unparse(n.targets[0]) == "point.header.stamp"]
+    stamped = [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and ast.unparse(n.targets[0]) == "point.header.stamp"
+    ]
     assert [ast.unparse(n.value) for n in stamped] == ["msg.header.stamp"]  # the image's
 
 
@@ -241,8 +291,12 @@ def test_parameters_file_matches_what_the_nodes_declare(package):
     data = yaml.safe_load((package / "config" / "q1_follower.yaml").read_text())
     detector = data["color_detector"]["ros__parameters"]
     controller = dict(data["simple_controller"]["ros__parameters"])
-    controller.update({ros2_nodes.SAFETY_PREFIX + k: v
-                       for k, v in data["safety_layer"]["ros__parameters"].items()})
+    controller.update(
+        {
+            ros2_nodes.SAFETY_PREFIX + k: v
+            for k, v in data["safety_layer"]["ros__parameters"].items()
+        }
+    )
     for node, given in (("color_detector", detector), ("simple_controller", controller)):
         declared = ros2_nodes.declared_parameters(node)
         assert set(given) == set(declared), node
@@ -321,10 +375,14 @@ def test_color_detector_core_is_the_articles_detector_with_the_images_stamp():
 
 def test_color_detector_core_takes_rclpy_array_parameters_and_validates_them():
     # rclpy returns integer arrays as array('q'): a blue hue range instead of red finds nothing.
-    core = ros2_nodes.ColorDetectorCore({"lower1": array("q", [100, 100, 100]),
-                                         "upper1": array("q", [120, 255, 255]),
-                                         "lower2": array("q", [125, 100, 100]),
-                                         "upper2": array("q", [130, 255, 255])})
+    core = ros2_nodes.ColorDetectorCore(
+        {
+            "lower1": array("q", [100, 100, 100]),
+            "upper1": array("q", [120, 255, 255]),
+            "lower2": array("q", [125, 100, 100]),
+            "upper2": array("q", [130, 255, 255]),
+        }
+    )
     assert core.params.color_detector["upper1"] == [120, 255, 255]
     assert core.on_image(images.load("left"), 0)[0] is None
     big = ros2_nodes.ColorDetectorCore({"min_area": 10_000.0})
@@ -417,6 +475,7 @@ class _CallSites:
             caller = sys._getframe(1)
             self.sites.setdefault((caller.f_code.co_filename, caller.f_lineno), set()).add(method)
             self.lines.append((method, text))
+
         return record
 
 
@@ -433,7 +492,8 @@ def test_log_lines_reach_the_logger_from_one_call_site_per_level(package):
         tree = _tree(package / PACKAGE / f"{node}.py")
         assert not _calls(tree, "getattr")  # no level chosen at run time at one call site
         assert _calls(tree, "log") and all(
-            ast.unparse(c.args[0]) == "self.get_logger()" for c in _calls(tree, "log"))
+            ast.unparse(c.args[0]) == "self.get_logger()" for c in _calls(tree, "log")
+        )
 
 
 def test_the_safety_layers_events_reach_the_nodes_logger(package):
@@ -457,4 +517,5 @@ def test_the_safety_layers_events_reach_the_nodes_logger(package):
     assert all(len(m) == 1 for m in logger.sites.values())
     tree = _tree(package / PACKAGE / "simple_controller.py")
     assert [ast.unparse(c.args[0]) for c in _calls(tree, "forward_logging")] == [
-        "self.get_logger()"]
+        "self.get_logger()"
+    ]

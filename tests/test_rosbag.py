@@ -41,8 +41,11 @@ def written(tmp_path_factory):
         ball_z = float(world.data.xpos[world.model.body("ball").id][2])
         # The camera's viewing direction on the robot (MuJoCo cameras look along their -z).
         view = -world.model.cam_mat0[world.model.camera("q1_camera").id].reshape(3, 3)[:, 2]
-        with rosbag.EpisodeBag(folder / "raw", world) as raw, \
-                rosbag.EpisodeBag(folder / "jpeg", world, compressed=True) as jpeg:
+        with (
+            rosbag.EpisodeBag(folder / "raw", world) as raw,
+            rosbag.EpisodeBag(folder / "jpeg", world, compressed=True) as jpeg,
+        ):
+
             def both(t, image, target, command):
                 calls.append((t, image.shape, target, command))
                 raw.on_frame(t, image, target, command)
@@ -51,8 +54,15 @@ def written(tmp_path_factory):
             episode = follow(world, duration=DURATION, latency_frames=LATENCY, on_frame=both)
             counts = raw.finish(episode)
             jpeg.finish(episode)
-    return {"folder": folder, "episode": episode, "counts": counts, "calls": calls,
-            "ball_z": ball_z, "view": view, "intrinsics": world.intrinsics}
+    return {
+        "folder": folder,
+        "episode": episode,
+        "counts": counts,
+        "calls": calls,
+        "ball_z": ball_z,
+        "view": view,
+        "intrinsics": world.intrinsics,
+    }
 
 
 def _independent(bag_folder):
@@ -108,9 +118,15 @@ def test_metadata_is_rosbag2_mcap_with_a_latched_tf_static(written):
     qos = yaml.safe_load(topics["/tf_static"]["topic_metadata"]["offered_qos_profiles"])
     # What tf2's static broadcaster offers: reliable (1), transient local (1), keep last (1), 1.
     assert (qos[0]["reliability"], qos[0]["durability"], qos[0]["history"], qos[0]["depth"]) == (
-        1, 1, 1, 1)
-    assert yaml.safe_load(topics["/tf"]["topic_metadata"]["offered_qos_profiles"])[0][
-        "durability"] == 2  # volatile
+        1,
+        1,
+        1,
+        1,
+    )
+    assert (
+        yaml.safe_load(topics["/tf"]["topic_metadata"]["offered_qos_profiles"])[0]["durability"]
+        == 2
+    )  # volatile
 
 
 def test_stamps_are_simulation_time_and_outputs_arrive_one_latency_later(written, raw):
@@ -127,8 +143,9 @@ def test_stamps_are_simulation_time_and_outputs_arrive_one_latency_later(written
     targets = messages["/target_position"]
     assert [_ns(m.header) for _, m in targets] == found  # the image's stamp, copied
     assert np.allclose([log - _ns(m.header) for log, m in targets], latency_ns, atol=1)
-    assert np.allclose(np.array([log for log, _ in messages["/cmd_vel"]]) - frame_ns,
-                       latency_ns, atol=1)
+    assert np.allclose(
+        np.array([log for log, _ in messages["/cmd_vel"]]) - frame_ns, latency_ns, atol=1
+    )
     assert [_ns(m.header) for _, m in messages["/odom"]] == frame_ns
 
 
@@ -200,32 +217,46 @@ def test_jpeg_images_are_smaller_and_nearly_the_same(written):
 
 def _rotation(q):
     x, y, z, w = q.x, q.y, q.z, q.w
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def test_tf_tree_and_camera_info_project_the_true_ball_onto_the_detected_pixel(written, raw):
     """Ground truth -> /tf -> /tf_static -> K of /camera/camera_info lands on /target_position."""
     episode = written["episode"]
     _, messages = raw
-    (_, static), = messages["/tf_static"]
+    ((_, static),) = messages["/tf_static"]
     chain = {(t.header.frame_id, t.child_frame_id): t.transform for t in static.transforms}
     assert set(chain) == {("base_link", "camera_link"), ("camera_link", "camera_frame")}
     info = messages["/camera/camera_info"][0][1]
     k = np.array(info.k).reshape(3, 3)
-    assert np.allclose(k, [[written["intrinsics"].fx, 0, written["intrinsics"].cx],
-                           [0, written["intrinsics"].fy, written["intrinsics"].cy], [0, 0, 1]])
+    assert np.allclose(
+        k,
+        [
+            [written["intrinsics"].fx, 0, written["intrinsics"].cx],
+            [0, written["intrinsics"].fy, written["intrinsics"].cy],
+            [0, 0, 1],
+        ],
+    )
     targets = {_ns(m.header): m.point for _, m in messages["/target_position"]}
     checked = 0
-    for (_, odom_tf), t, bx, by in zip(messages["/tf"], episode.time, episode.ball_x,
-                                       episode.ball_y):
+    for (_, odom_tf), t, bx, by in zip(
+        messages["/tf"], episode.time, episode.ball_x, episode.ball_y
+    ):
         point = targets.get(round(t * 1e9))
         if point is None:
             continue
         p = np.array([bx, by, written["ball_z"]])
-        for key in (("odom", "base_link"), ("base_link", "camera_link"),
-                    ("camera_link", "camera_frame")):
+        for key in (
+            ("odom", "base_link"),
+            ("base_link", "camera_link"),
+            ("camera_link", "camera_frame"),
+        ):
             transform = odom_tf.transforms[0].transform if key[0] == "odom" else chain[key]
             offset = transform.translation
             p = _rotation(transform.rotation).T @ (p - [offset.x, offset.y, offset.z])
@@ -246,12 +277,13 @@ def test_camera_info_is_an_undistorted_pinhole_with_the_worlds_intrinsics(writte
         # the identity for a monocular camera, and P = [K | 0].
         assert info.distortion_model == "plumb_bob" and list(info.d) == [0.0] * 5
         assert np.array_equal(np.reshape(info.r, (3, 3)), np.eye(3))
-        assert np.allclose(np.reshape(info.p, (3, 4)),
-                           [[i.fx, 0, i.cx, 0], [0, i.fy, i.cy, 0], [0, 0, 1, 0]])
+        assert np.allclose(
+            np.reshape(info.p, (3, 4)), [[i.fx, 0, i.cx, 0], [0, i.fy, i.cy, 0], [0, 0, 1, 0]]
+        )
 
 
 def test_camera_link_is_the_camera_body_and_the_optical_turn_is_rep_103s(written, raw):
-    (_, static), = raw[1]["/tf_static"]
+    ((_, static),) = raw[1]["/tf_static"]
     chain = {(t.header.frame_id, t.child_frame_id): t.transform for t in static.transforms}
     optical = chain[("camera_link", "camera_frame")].rotation
     # The fixed turn body axes -> optical axes every ROS camera driver publishes (xyzw).
@@ -262,8 +294,11 @@ def test_camera_link_is_the_camera_body_and_the_optical_turn_is_rep_103s(written
 
 
 def test_a_failed_episode_leaves_no_half_written_bag(tmp_path):
-    with World(seed=0, width=64, height=48) as world, pytest.raises(ZeroDivisionError), \
-            rosbag.EpisodeBag(tmp_path / "broken", world) as bag:
+    with (
+        World(seed=0, width=64, height=48) as world,
+        pytest.raises(ZeroDivisionError),
+        rosbag.EpisodeBag(tmp_path / "broken", world) as bag,
+    ):
         follow(world, duration=0.1, on_frame=lambda *a: (bag.on_frame(*a), 1 / 0))
     assert not (tmp_path / "broken").exists()
 
@@ -275,8 +310,10 @@ def test_episode_bag_refuses_an_existing_folder_and_a_mismatched_episode(tmp_pat
             rosbag.EpisodeBag(tmp_path / "there", world)
         with pytest.raises(ValueError, match="storage"):
             rosbag.EpisodeBag(tmp_path / "x", world, storage="bag")
-        with rosbag.EpisodeBag(tmp_path / "other", world) as bag, \
-                pytest.raises(ValueError, match="went through on_frame"):
+        with (
+            rosbag.EpisodeBag(tmp_path / "other", world) as bag,
+            pytest.raises(ValueError, match="went through on_frame"),
+        ):
             bag.finish(written["episode"])
     with pytest.raises(TypeError, match="sim.World"):
         rosbag.EpisodeBag(tmp_path / "y", object())
@@ -285,8 +322,19 @@ def test_episode_bag_refuses_an_existing_folder_and_a_mismatched_episode(tmp_pat
 def test_follow_bag_on_the_command_line(tmp_path, capsys):
     from q1course.replay import main
 
-    args = ["--seed", "1", "--duration", "0.5", "--width", "160", "--height", "120",
-            "--no-video", "--out", str(tmp_path / "run.mp4")]
+    args = [
+        "--seed",
+        "1",
+        "--duration",
+        "0.5",
+        "--width",
+        "160",
+        "--height",
+        "120",
+        "--no-video",
+        "--out",
+        str(tmp_path / "run.mp4"),
+    ]
     assert main(args + ["--bag", str(tmp_path / "cli_bag"), "--bag-jpeg"]) == 0
     assert "bag: " in capsys.readouterr().out
     types, messages = _independent(tmp_path / "cli_bag")
@@ -297,14 +345,19 @@ def test_follow_bag_on_the_command_line(tmp_path, capsys):
 
 
 # --- detect-bag on bags written by other tools -------------------------------------------------
-_HEADER_DEF = ("================================================================================\n"
-               "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-               "================================================================================\n"
-               "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+_HEADER_DEF = (
+    "================================================================================\n"
+    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    "================================================================================\n"
+    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+)
 _COMPRESSED_DEF = "std_msgs/Header header\nstring format\nuint8[] data\n" + _HEADER_DEF
-_POINT_DEF = ("std_msgs/Header header\ngeometry_msgs/Point point\n" + _HEADER_DEF +
-              "================================================================================\n"
-              "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n")
+_POINT_DEF = (
+    "std_msgs/Header header\ngeometry_msgs/Point point\n"
+    + _HEADER_DEF
+    + "================================================================================\n"
+    "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
+)
 NAMES = ("left", "no_ball", "near", "right")
 
 
@@ -316,8 +369,12 @@ def _mcap_bag(path, fmt, topic="/camera/image_raw"):
         for k, name in enumerate(NAMES):
             data = cv2.imencode(extension, images.load(name))[1].tobytes()
             header = {"stamp": {"sec": 100 + k, "nanosec": 5}, "frame_id": "camera"}
-            writer.write_message(topic, schema, {"header": header, "format": fmt, "data": data},
-                                 log_time=(100 + k) * 10**9 + 7)
+            writer.write_message(
+                topic,
+                schema,
+                {"header": header, "format": fmt, "data": data},
+                log_time=(100 + k) * 10**9 + 7,
+            )
     return path
 
 
@@ -363,26 +420,46 @@ def _humble_sqlite_bag(folder, encoding="rgb8", topic="/camera/image_raw"):
     db.execute("INSERT INTO topics VALUES (1, ?, 'sensor_msgs/msg/Image', 'cdr', '')", (topic,))
     for k, name in enumerate(NAMES):
         bgr = images.load(name)
-        pixels = {"rgb8": bgr[..., ::-1], "bgr8": bgr,
-                  "mono8": cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)}[encoding]
+        pixels = {
+            "rgb8": bgr[..., ::-1],
+            "bgr8": bgr,
+            "mono8": cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY),
+        }[encoding]
         data = _cdr_image(200 + k, 0, "camera_optical", encoding, np.ascontiguousarray(pixels))
-        db.execute("INSERT INTO messages VALUES (?, 1, ?, ?)", (k + 1, (200 + k) * 10**9 + 3,
-                                                                 data))
+        db.execute("INSERT INTO messages VALUES (?, 1, ?, ?)", (k + 1, (200 + k) * 10**9 + 3, data))
     db.commit()
     db.close()
-    metadata = {"rosbag2_bagfile_information": {
-        "version": 5, "storage_identifier": "sqlite3",
-        "duration": {"nanoseconds": 3 * 10**9}, "starting_time": {"nanoseconds_since_epoch":
-                                                                  200 * 10**9 + 3},
-        "message_count": len(NAMES),
-        "topics_with_message_count": [{"topic_metadata": {
-            "name": topic, "type": "sensor_msgs/msg/Image", "serialization_format": "cdr",
-            "offered_qos_profiles": ""}, "message_count": len(NAMES)}],
-        "compression_format": "", "compression_mode": "",
-        "relative_file_paths": [f"{folder.name}_0.db3"],
-        "files": [{"path": f"{folder.name}_0.db3", "starting_time": {
-            "nanoseconds_since_epoch": 200 * 10**9 + 3}, "duration": {"nanoseconds": 3 * 10**9},
-            "message_count": len(NAMES)}]}}
+    metadata = {
+        "rosbag2_bagfile_information": {
+            "version": 5,
+            "storage_identifier": "sqlite3",
+            "duration": {"nanoseconds": 3 * 10**9},
+            "starting_time": {"nanoseconds_since_epoch": 200 * 10**9 + 3},
+            "message_count": len(NAMES),
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": topic,
+                        "type": "sensor_msgs/msg/Image",
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": "",
+                    },
+                    "message_count": len(NAMES),
+                }
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [f"{folder.name}_0.db3"],
+            "files": [
+                {
+                    "path": f"{folder.name}_0.db3",
+                    "starting_time": {"nanoseconds_since_epoch": 200 * 10**9 + 3},
+                    "duration": {"nanoseconds": 3 * 10**9},
+                    "message_count": len(NAMES),
+                }
+            ],
+        }
+    }
     (folder / "metadata.yaml").write_text(yaml.safe_dump(metadata))
     return folder
 
@@ -415,15 +492,19 @@ def _check_rows(rows, stamps, exact=True):
 def test_detect_bag_on_a_humble_sqlite3_bag_with_rgb8_images(tmp_path):
     bag = _humble_sqlite_bag(tmp_path / "recorded")
     result = bag_detections.detect_bag(bag)
-    assert (result.csv, result.bag) == (tmp_path / "recorded_detections.csv",
-                                        tmp_path / "recorded_detections")
+    assert (result.csv, result.bag) == (
+        tmp_path / "recorded_detections.csv",
+        tmp_path / "recorded_detections",
+    )
     assert (result.frames, result.found) == (4, 3)
     rows = _rows(result.csv)
     assert list(rows[0]) == list(bag_detections.CSV_COLUMNS)
     _check_rows(rows, [(200 + k) * 10**9 for k in range(4)])
     types, messages = _independent(result.bag)
-    assert types == {"/target_position": "geometry_msgs/msg/PointStamped",
-                     "/cmd_vel": "geometry_msgs/msg/Twist"}
+    assert types == {
+        "/target_position": "geometry_msgs/msg/PointStamped",
+        "/cmd_vel": "geometry_msgs/msg/Twist",
+    }
     points = messages["/target_position"]
     assert [_ns(m.header) for _, m in points] == [200 * 10**9, 202 * 10**9, 203 * 10**9]
     assert [log for log, _ in points] == [200 * 10**9 + 3, 202 * 10**9 + 3, 203 * 10**9 + 3]
@@ -436,8 +517,7 @@ def test_detect_bag_on_a_bare_mcap_of_compressed_images(tmp_path, fmt):
     bag = _mcap_bag(tmp_path / "phone.mcap", fmt, topic="/q1/camera/compressed")
     result = bag_detections.detect_bag(bag, topic="/q1/camera/compressed", out=tmp_path / "d.csv")
     assert (result.csv, result.bag, result.frames) == (tmp_path / "d.csv", tmp_path / "d", 4)
-    _check_rows(_rows(result.csv), [(100 + k) * 10**9 + 5 for k in range(4)],
-                exact=fmt == "png")
+    _check_rows(_rows(result.csv), [(100 + k) * 10**9 + 5 for k in range(4)], exact=fmt == "png")
 
 
 def test_detect_bag_uses_the_bags_camera_info_for_the_gain(written, tmp_path):
@@ -468,12 +548,16 @@ def test_mono8_is_refused_clearly(tmp_path):
 
 def test_bad_bags_get_clear_errors(tmp_path, written):
     bag = _humble_sqlite_bag(tmp_path / "recorded")
-    with pytest.raises(rosbag.BagError, match="no topic '/camera/color'.*/camera/image_raw "
-                                              r"\(sensor_msgs/msg/Image\)"):
+    with pytest.raises(
+        rosbag.BagError,
+        match="no topic '/camera/color'.*/camera/image_raw "
+        r"\(sensor_msgs/msg/Image\)",
+    ):
         bag_detections.detect_bag(bag, topic="/camera/color")
     with pytest.raises(rosbag.BagError, match="has type geometry_msgs/msg/Twist, expected"):
-        bag_detections.detect_bag(written["folder"] / "raw", topic="/cmd_vel",
-                                  out=tmp_path / "t.csv")
+        bag_detections.detect_bag(
+            written["folder"] / "raw", topic="/cmd_vel", out=tmp_path / "t.csv"
+        )
     with pytest.raises(rosbag.BagError, match="does not exist"):
         bag_detections.detect_bag(tmp_path / "nowhere")
     (tmp_path / "empty").mkdir()
@@ -483,7 +567,7 @@ def test_bad_bags_get_clear_errors(tmp_path, written):
     (mcap_file,) = glob.glob(str(written["folder"] / "jpeg" / "*.mcap"))
     with open(mcap_file, "rb") as handle:
         data = handle.read()
-    (tmp_path / "cut.mcap").write_bytes(data[:len(data) // 2])
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
     with pytest.raises(rosbag.BagError, match="truncated"):
         bag_detections.detect_bag(tmp_path / "cut.mcap")
     cut = tmp_path / "cut_db"
@@ -509,4 +593,5 @@ def test_detect_bag_command_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("q1course detect-bag: error:") and "no topic '/nope'" in err
     assert json.dumps(rosbag.bag_topics(bag)) == json.dumps(
-        {"/camera/image_raw": ["sensor_msgs/msg/Image", 4]})
+        {"/camera/image_raw": ["sensor_msgs/msg/Image", 4]}
+    )

@@ -28,16 +28,18 @@ def _run(layer, commands, dt=DT):
 
 
 def test_ramps_up_at_the_acceleration_limit_and_clamps():
-    layer = SafetyLayer(max_linear=0.2, max_angular=1.0, max_linear_accel=0.5,
-                        max_angular_accel=4.0, timeout=0.5)
+    layer = SafetyLayer(
+        max_linear=0.2, max_angular=1.0, max_linear_accel=0.5, max_angular_accel=4.0, timeout=0.5
+    )
     # steps of 0.1 s: 0.05 m/s and 0.4 rad/s per step; the first step has dt = 0
     out = _run(layer, [Twist(1.0, -5.0)] * 6)
     assert out == [(0.0, 0.0), (0.05, -0.4), (0.1, -0.8), (0.15, -1.0), (0.2, -1.0), (0.2, -1.0)]
 
 
 def test_the_watchdog_ramps_to_a_stop_after_the_timeout_and_recovers():
-    layer = SafetyLayer(max_linear=0.2, max_angular=1.0, max_linear_accel=0.5,
-                        max_angular_accel=4.0, timeout=0.35)
+    layer = SafetyLayer(
+        max_linear=0.2, max_angular=1.0, max_linear_accel=0.5, max_angular_accel=4.0, timeout=0.35
+    )
     commands = [Twist(0.2, 0.5)] * 6 + [None] * 9 + [Twist(0.2, 0.5)] * 2
     out = _run(layer, commands)
     # last fresh command at t = 0.5; stale from t = 0.9 (0.4 s > 0.35 s): ramp down 0.05 per step
@@ -54,18 +56,22 @@ def test_the_estop_latches_until_reset_and_reset_waits_for_a_fresh_command():
     go = Twist(0.2, 0.0)
     out = _run(layer, [go] * 5 + ["estop"] + [go] * 3 + ["reset", None, None, go, go])
     assert out[4] == (0.2, 0.0)
-    assert out[5:8] == [(0.0, 0.0)] * 3    # immediately zero, whatever is commanded
-    assert layer.stopped is False          # reset released it
-    assert out[8:10] == [(0.0, 0.0)] * 2   # after reset: no command yet, at rest
+    assert out[5:8] == [(0.0, 0.0)] * 3  # immediately zero, whatever is commanded
+    assert layer.stopped is False  # reset released it
+    assert out[8:10] == [(0.0, 0.0)] * 2  # after reset: no command yet, at rest
     assert out[10:12] == [(0.05, 0.0), (0.1, 0.0)]  # ramping up from rest again
 
 
 def test_random_command_streams_never_break_the_limits():
     rng = np.random.default_rng(8)
     for _ in range(30):
-        limits = {"max_linear": rng.uniform(0.05, 0.5), "max_angular": rng.uniform(0.2, 3),
-                  "max_linear_accel": rng.uniform(0.1, 2),
-                  "max_angular_accel": rng.uniform(0.5, 20), "timeout": rng.uniform(0.05, 1)}
+        limits = {
+            "max_linear": rng.uniform(0.05, 0.5),
+            "max_angular": rng.uniform(0.2, 3),
+            "max_linear_accel": rng.uniform(0.1, 2),
+            "max_angular_accel": rng.uniform(0.5, 20),
+            "timeout": rng.uniform(0.05, 1),
+        }
         layer = SafetyLayer(**limits)
         t, previous, stopped = 0.0, (0.0, 0.0), False
         last_fresh = None
@@ -144,6 +150,8 @@ def test_in_the_loop_a_silent_controller_stops_the_robot():
 
 
 def test_follow_refuses_a_safety_without_step():
-    with sim.World(seed=3, width=32, height=24) as world, pytest.raises(
-            TypeError, match=r"safety must have a step\(command, t\)"):
+    with (
+        sim.World(seed=3, width=32, height=24) as world,
+        pytest.raises(TypeError, match=r"safety must have a step\(command, t\)"),
+    ):
         loop.follow(world, duration=0.1, safety=lambda command, t: command)  # no .step

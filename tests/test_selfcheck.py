@@ -1,4 +1,4 @@
-"""Each self-check catches the deliberate mistakes of ``tests/_mistakes.py`` and passes the solution.
+"""Each self-check catches the deliberate mistakes of ``tests/_mistakes.py``; the solution passes.
 
 A self-check should mark down what the grader marks down, and say so in the grader's words: every
 mistake here loses points in the grader too (``tests/test_grading_cases.py``). The functions run

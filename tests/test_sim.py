@@ -35,7 +35,9 @@ def test_caster_is_frictionless_and_level_with_the_wheels(world):
     caster = m.geom("caster")
     assert caster.condim[0] == 1 and caster.priority[0] >= 1
     caster_bottom = m.geom_pos[caster.id][2] - m.geom_size[caster.id][0]
-    assert caster_bottom == pytest.approx(-world.wheel_radius, abs=1e-6)  # in the body frame (axle height)
+    assert caster_bottom == pytest.approx(
+        -world.wheel_radius, abs=1e-6
+    )  # in the body frame (axle height)
 
 
 def test_robot_rests_on_its_wheels_and_caster():
@@ -47,7 +49,11 @@ def test_robot_rests_on_its_wheels_and_caster():
         z = w.data.body("q1").xpos[2]
         assert z == pytest.approx(w.wheel_radius, abs=1e-3)
         assert math.hypot(pose.x, pose.y) < 1e-3 and abs(pose.yaw) < 1e-3
-        touching = {w.model.geom(int(g)).name for c in w.data.contact[: w.data.ncon] for g in (c.geom1, c.geom2)}
+        touching = {
+            w.model.geom(int(g)).name
+            for c in w.data.contact[: w.data.ncon]
+            for g in (c.geom1, c.geom2)
+        }
         assert {"left_wheel", "right_wheel", "caster"} <= touching
 
 
@@ -73,7 +79,9 @@ def test_turning_in_place_matches_the_wheel_kinematics():
         start, t0 = w.robot_pose(), w.time
         _drive(w, -wheel, wheel, 0.5)
         rate = (w.robot_pose().yaw - start.yaw) / (w.time - t0)
-        assert rate == pytest.approx(1.0, rel=0.08)  # tyres scrub a little when spinning on the spot
+        assert rate == pytest.approx(
+            1.0, rel=0.08
+        )  # tyres scrub a little when spinning on the spot
         assert math.hypot(w.robot_pose().x - start.x, w.robot_pose().y - start.y) < 0.01
 
 
@@ -108,7 +116,9 @@ def test_ball_bearing_is_the_geometric_angle_from_the_camera():
 def test_intrinsics_follow_the_model_and_the_image_size():
     with World(seed=0, width=320, height=240) as w:
         assert w.intrinsics == camera.Q1_CAMERA.scaled(320, 240)
-        assert w.intrinsics.fx == pytest.approx(120 / math.tan(math.radians(camera.Q1_FOVY_DEG) / 2))
+        assert w.intrinsics.fx == pytest.approx(
+            120 / math.tan(math.radians(camera.Q1_FOVY_DEG) / 2)
+        )
 
 
 def test_same_seed_same_world_and_identical_frames():
@@ -173,7 +183,7 @@ def test_hiding_a_prop_takes_effect_without_a_step():
 
 def _camera_from_qpos(w):
     """The camera's position and heading from the robot's joint position (qpos) alone."""
-    q = w.data.qpos[w.model.joint("q1_root").qposadr[0]:][:7]
+    q = w.data.qpos[w.model.joint("q1_root").qposadr[0] :][:7]
     rotation = np.zeros(9)
     mujoco.mju_quat2Mat(rotation, q[3:7])
     position = q[:3] + rotation.reshape(3, 3) @ w.model.camera("q1_camera").pos
@@ -214,7 +224,7 @@ def test_moving_ball_rolls_instead_of_sliding():
     with World(seed=2, scenario="moving", width=64, height=48) as w:
         w.step(1.0)
         dof = w.model.joint("ball_root").dofadr[0]
-        velocity, spin = w.data.qvel[dof:dof + 3], w.data.qvel[dof + 3:dof + 6]
+        velocity, spin = w.data.qvel[dof : dof + 3], w.data.qvel[dof + 3 : dof + 6]
         contact = velocity + np.cross(spin, [0.0, 0.0, -BALL_RADIUS])  # the point on the floor
         speed = np.linalg.norm(velocity[:2])
         assert speed > 0.05
@@ -232,7 +242,11 @@ def test_dimming_the_light_darkens_the_floor(world):
 
 @pytest.mark.parametrize(
     "kwargs, message",
-    [({"scenario": "flying"}, "scenario must be one of"), ({"width": 0}, "width"), ({"height": 5000}, "height")],
+    [
+        ({"scenario": "flying"}, "scenario must be one of"),
+        ({"width": 0}, "width"),
+        ({"height": 5000}, "height"),
+    ],
 )
 def test_bad_world_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -284,10 +298,14 @@ def test_mujoco_imported_too_early_gets_a_clear_error(headless_linux):
 
 
 def test_no_backend_names_the_packages_to_install(headless_linux):
-    headless_linux.setenv("MUJOCO_GL", "")  # empty counts as unset (MuJoCo itself would pick glfw and fail)
+    headless_linux.setenv(
+        "MUJOCO_GL", ""
+    )  # empty counts as unset (MuJoCo itself would pick glfw and fail)
     headless_linux.setattr(_gl, "_loadable", lambda name: False)
     headless_linux.delitem(_gl.sys.modules, "mujoco")
-    with pytest.raises(_gl.RenderingUnavailable, match="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"):
+    with pytest.raises(
+        _gl.RenderingUnavailable, match="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
+    ):
         _gl.choose_backend()
 
 

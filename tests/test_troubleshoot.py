@@ -19,12 +19,15 @@ def _by_name(findings):
 
 
 # --- model checks against the shipped and the broken models -----------------------------------
-@pytest.mark.parametrize("what, failing", [
-    (None, set()),
-    ("tiny_wheel_inertia", {"inertias"}),
-    ("large_timestep", {"timestep", "steps per camera frame"}),
-    ("wheel_speed_limit", set()),  # a limit, not a physics error: the model checks pass
-])
+@pytest.mark.parametrize(
+    "what, failing",
+    [
+        (None, set()),
+        ("tiny_wheel_inertia", {"inertias"}),
+        ("large_timestep", {"timestep", "steps per camera frame"}),
+        ("wheel_speed_limit", set()),  # a limit, not a physics error: the model checks pass
+    ],
+)
 def test_check_model_finds_what_break_model_broke(what, failing):
     with sim.World(seed=0, width=32, height=24) as world:
         if what is not None:
@@ -56,9 +59,16 @@ def test_doctor_checks_pass_on_the_shipped_course():
 def _episode(n=30, **overrides):
     t = np.arange(n) / 30
     rows = {name: np.zeros(n) for name in loop._PER_TICK}
-    rows.update(time=t, robot_x=0.2 * t, target_x=np.full(n, 160.0), target_y=np.full(n, 120.0),
-                target_area=np.full(n, 500.0), linear_x=np.full(n, 0.2),
-                wheel_left=np.full(n, 0.2 / 0.033), wheel_right=np.full(n, 0.2 / 0.033))
+    rows.update(
+        time=t,
+        robot_x=0.2 * t,
+        target_x=np.full(n, 160.0),
+        target_y=np.full(n, 120.0),
+        target_area=np.full(n, 500.0),
+        linear_x=np.full(n, 0.2),
+        wheel_left=np.full(n, 0.2 / 0.033),
+        wheel_right=np.full(n, 0.2 / 0.033),
+    )
     rows.update(overrides)
     return loop.Episode(**rows, camera_hz=30.0, image_width=320, image_height=240)
 
@@ -66,11 +76,16 @@ def _episode(n=30, **overrides):
 def test_trace_command_names_the_first_broken_stage():
     rows, verdict = troubleshoot.trace_command(_episode(), 0.033, 0.15)
     assert verdict == "every stage passes the command on" and all(r["share"] > 0.9 for r in rows)
-    silent = _episode(linear_x=np.zeros(30), wheel_left=np.zeros(30), wheel_right=np.zeros(30),
-                      robot_x=np.zeros(30))
+    silent = _episode(
+        linear_x=np.zeros(30),
+        wheel_left=np.zeros(30),
+        wheel_right=np.zeros(30),
+        robot_x=np.zeros(30),
+    )
     assert "/cmd_vel" in troubleshoot.trace_command(silent, 0.033, 0.15)[1]
-    clipped = _episode(wheel_left=np.full(30, 0.1), wheel_right=np.full(30, 0.1),
-                       robot_x=np.zeros(30))
+    clipped = _episode(
+        wheel_left=np.full(30, 0.1), wheel_right=np.full(30, 0.1), robot_x=np.zeros(30)
+    )
     assert "wheels" in troubleshoot.trace_command(clipped, 0.033, 0.15)[1]
     blind = _episode(target_x=np.full(30, np.nan))
     assert "detector" in troubleshoot.trace_command(blind, 0.033, 0.15)[1]
@@ -109,8 +124,10 @@ def test_miswired_never_publishes_and_estop_at_presses_on_time():
     pressed.reset()
     out = [pressed.step(Twist(0.2, 0.0), 1.0 + k / 10).linear_x for k in range(5)]
     assert out[:2] == [0.0, 0.2] and out[2:] == [0.0, 0.0, 0.0] and pressed.layer.stopped
-    with sim.World(seed=0, width=32, height=24) as world, pytest.raises(
-            ValueError, match="what must be one of"):
+    with (
+        sim.World(seed=0, width=32, height=24) as world,
+        pytest.raises(ValueError, match="what must be one of"),
+    ):
         faults.break_model(world, "no_wheels")
 
 
@@ -121,7 +138,8 @@ def test_health_temperature_and_battery_follow_their_models():
         rest = monitor.sample()
         battery = health.BATTERY
         assert rest["battery_voltage"] == pytest.approx(
-            battery["full"] - battery["board_current"] * battery["resistance"])
+            battery["full"] - battery["board_current"] * battery["resistance"]
+        )
         assert rest["tilt"] == pytest.approx(0.0, abs=0.5)
         motors = [world.model.actuator(f"{s}_wheel_motor").id for s in ("left", "right")]
         motor, dt, steps = health.MOTOR, 0.05, 400
@@ -141,11 +159,29 @@ def test_health_temperature_and_battery_follow_their_models():
 # --- q1course follow --params -------------------------------------------------------------------
 def test_follow_with_a_parameters_file(tmp_path, capsys):
     small = tmp_path / "small.yaml"
-    small.write_text("simple_controller:\n  ros__parameters:\n    kp: 0.02\n    image_width: 320\n"
-                     "    image_center_x: 160.0\n    center_tolerance: 15.0\n")
+    small.write_text(
+        "simple_controller:\n  ros__parameters:\n    kp: 0.02\n    image_width: 320\n"
+        "    image_center_x: 160.0\n    center_tolerance: 15.0\n"
+    )
     out = str(tmp_path / "run.mp4")
-    assert replay.main(["--params", str(small), "--width", "320", "--height", "240", "--no-video",
-                        "--duration", "1", "--out", out]) == 0
+    assert (
+        replay.main(
+            [
+                "--params",
+                str(small),
+                "--width",
+                "320",
+                "--height",
+                "240",
+                "--no-video",
+                "--duration",
+                "1",
+                "--out",
+                out,
+            ]
+        )
+        == 0
+    )
     assert "scenario static" in capsys.readouterr().out
     assert replay.main(["--params", str(small), "--no-video", "--out", out]) == 2
     assert "image_width is 320 px but --width is 640" in capsys.readouterr().err

@@ -18,8 +18,10 @@ def test_table_aligns_columns_and_prints_nan_as_a_dash(capsys):
 
 
 def test_a_newline_in_a_key_stacks_the_header_bottom_aligned(capsys):
-    viz.print_table([{"kp": 0.01, "rise\n(ms)": 267.0, "PM": 71.9}],
-                    float_format={"kp": ".3f", "rise\n(ms)": ".0f"})
+    viz.print_table(
+        [{"kp": 0.01, "rise\n(ms)": 267.0, "PM": 71.9}],
+        float_format={"kp": ".3f", "rise\n(ms)": ".0f"},
+    )
     assert capsys.readouterr().out.splitlines() == [
         "       rise       ",
         "   kp  (ms)     PM",
