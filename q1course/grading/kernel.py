@@ -1,28 +1,35 @@
 """A student's notebook in a fresh kernel, and calls into it that bring back only JSON.
 
-:class:`Session` starts a kernel (nbclient) in a temporary working directory, runs the
-notebook's code cells with a time limit each, then loads :mod:`.prelude` and calls the student's
-functions on case inputs. A cell that kills or wedges the kernel is skipped on a fresh kernel
-(it costs what it breaks, not the whole notebook); a graded call that does the same costs its task,
-and the kernel is rebuilt for the next one.
+:class:`Session` starts a kernel (nbclient) in the submission's working copy, runs the notebook's
+code cells with a time limit each, then loads :mod:`.prelude` and calls the student's functions
+on case inputs. The kernel is the grader's own interpreter (``sys.executable``), inside the
+:mod:`.sandbox` unless grading runs with ``--no-sandbox``. A cell that kills or wedges the kernel
+is skipped on a fresh kernel (it costs what it breaks, not the whole notebook); a graded call that
+does the same costs its task, and the kernel is rebuilt for the next one.
 """
 
+import contextlib
 import json
 import math
 import os
 import shutil
+import socket
+import subprocess
+import sys
 import tempfile
 import time
-from pathlib import Path
 
 import nbformat
+from jupyter_client.kernelspec import KernelSpec
+from jupyter_core.utils import run_sync
+from jupyter_client.manager import AsyncKernelManager
 from nbclient import NotebookClient
 from nbclient.exceptions import DeadKernelError
 
-from . import prelude
+from . import prelude, sandbox
 
 _TIMEOUT = "Q1GradeTimeout"
-_PRELUDE = Path(prelude.__file__).read_text()
+_PRELUDE = open(prelude.__file__, encoding="utf-8").read()
 _NO_EXIT = ("def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
             "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit")
 MAX_CELL_OUTPUT_CHARS = 1_000_000  # characters a student cell may print before the rest is dropped
@@ -43,6 +50,26 @@ class _Client(NotebookClient):
         return super().output(outs, msg, display_id, cell_index)
 
 
+class _KernelManager(AsyncKernelManager):
+    """The grader's interpreter as the kernel, wrapped in the sandbox's command when there is one."""
+
+    jail = None  # a callable: kernel argv -> sandboxed argv, or None (--no-sandbox)
+
+    def format_kernel_cmd(self, extra_arguments=None):
+        command = super().format_kernel_cmd(extra_arguments)
+        return self.jail(command) if self.jail else command
+
+    def write_connection_file(self, **kwargs):
+        super().write_connection_file(**kwargs)
+        sandbox.hand_over(self.connection_file)
+
+
+_SPEC = dict(argv=[sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+             display_name="Python 3 (q1course grader)", language="python",
+             # an interrupt_request message, not SIGINT: a signal to bwrap would not reach the kernel
+             interrupt_mode="message", env={}, metadata={})
+
+
 def _env():
     env = dict(os.environ)
     env.update(MPLBACKEND="Agg", PYTHONHASHSEED="0", PYTHONDONTWRITEBYTECODE="1")
@@ -57,40 +84,70 @@ class Session:
     ----------
     notebook : nbformat.NotebookNode
     workdir : path
-        Temporary working directory of the kernel.
+        The kernel's working directory (the submission's working copy).
     cell_timeout, call_timeout : float
         Seconds a notebook cell, and a graded call, may take.
     deadline : float
         ``time.monotonic()`` after which nothing more is run for this notebook.
+    jail : dict, optional
+        ``edition`` (folder) and ``limits`` (:class:`sandbox.Limits`): run the kernel in the
+        sandbox with that student edition of q1course. None: unsandboxed (``--no-sandbox``).
     """
 
-    def __init__(self, notebook, workdir, cell_timeout, call_timeout, deadline):
+    def __init__(self, notebook, workdir, cell_timeout, call_timeout, deadline, jail=None):
         self.notebook = notebook
         self.workdir = str(workdir)
         self.cell_timeout = cell_timeout
         self.call_timeout = call_timeout
         self.deadline = deadline
+        self.jail = jail
         self.skip = set()
         self.notes = []
         self.client = None
         self._sockets = tempfile.mkdtemp(prefix="q1grade-ipc-")
+        os.chmod(self._sockets, 0o755)
+        self._log = tempfile.TemporaryFile()  # the kernel's stdout and stderr: never the batch's channel
+
+    def __call__(self, name, args, timeout=None, instantiate=False):
+        return self.call(name, args, timeout, instantiate)
 
     # -- kernel lifetime -------------------------------------------------------------------
+    def _wrap(self, command):
+        from .edition import package_dir
+
+        return sandbox.command(command, work=self.workdir, sockets=self._sockets, edition=self.jail["edition"],
+                               package_dir=package_dir(), limits=self.jail["limits"])
+
     def _boot(self):
         scratch = nbformat.v4.new_notebook(metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
                                                                     "language": "python"}})
         self.client = _Client(scratch, allow_errors=True, interrupt_on_timeout=True, kernel_name="python3",
                               error_on_timeout={"ename": _TIMEOUT, "evalue": "time limit", "traceback": []},
                               timeout_func=lambda cell: cell.metadata.get("q1_timeout"),
-                              record_timing=False, iopub_timeout=2, shutdown_kernel="immediate")
+                              record_timing=False, iopub_timeout=2, shutdown_kernel="immediate",
+                              kernel_manager_class=_KernelManager, startup_timeout=60)
         self.client.cell_bytes, self.client.flooded = 0, False
         self.client.on_cell_executed = self._remember_reply
-        self.client.km = self.client.create_kernel_manager()
-        # Local sockets, outside the student's working directory: no TCP port, no "unencrypted TCP" warning.
-        self.client.km.transport = "ipc"
-        self.client.km.ip = os.path.join(self._sockets, "kernel")
-        self.client.start_new_kernel(cwd=self.workdir, env=_env())
-        self.client.start_new_kernel_client()
+        km = self.client.km = self.client.create_kernel_manager()
+        km._kernel_spec = KernelSpec(**_SPEC)
+        km.jail = self._wrap if self.jail else None
+        # Local sockets, outside the student's working directory: no TCP port (and none to reach
+        # from the sandbox, which has no network); the folder is bound into the sandbox.
+        km.transport = "ipc"
+        km.ip = os.path.join(self._sockets, "kernel")
+        km.connection_file = os.path.join(self._sockets, "kernel.json")
+        sandbox.hand_over(self._sockets, self.workdir)
+        self._log.seek(0)
+        self._log.truncate()
+        try:
+            self.client.start_new_kernel(cwd=self._sockets if self.jail else self.workdir, env=_env(),
+                                         stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log)
+            self.client.start_new_kernel_client()
+        except Exception as error:
+            self._log.seek(0)
+            said = self._log.read().decode("utf-8", "replace").strip().splitlines()
+            raise RuntimeError(f"the kernel did not start ({type(error).__name__}"
+                               f"{': ' + said[-1][:200] if said else ''})") from None
 
     def _remember_reply(self, cell, cell_index, execute_reply):
         self._reply = (execute_reply or {}).get("content", {})
@@ -106,6 +163,7 @@ class Session:
     def dispose(self):
         """Close the kernel and remove its socket directory."""
         self.close()
+        self._log.close()
         shutil.rmtree(self._sockets, ignore_errors=True)
 
     def remaining(self):
@@ -132,10 +190,10 @@ class Session:
             return "flooded", cell
         return ("error" if errors else "ok"), cell
 
-    def _responsive(self):
-        """After a timeout: does the kernel answer within a few seconds (was the interrupt heard)?"""
+    def _responsive(self, wait=3):
+        """After a timeout: does the kernel answer within ``wait`` seconds (was the interrupt heard)?"""
         try:
-            status, _ = self._execute("pass", 3)
+            status, _ = self._execute("pass", wait)
         except Exception:
             return False
         return status == "ok"
@@ -214,12 +272,69 @@ class Session:
             return "error", f"printed more than {MAX_CELL_OUTPUT_CHARS:,} characters while being called"
         return _result(cell)
 
-    def fingerprint(self):
-        status, cell = self._execute("__q1grade__['fingerprint']()", 30)
-        if status != "ok":
-            return None
-        kind, value = _result(cell)
-        return value if kind == "ok" else None
+    @contextlib.contextmanager
+    def stream(self, name, timeout=None):
+        """Many calls of ``name(*args)`` in a row over a socket, without a notebook cell each.
+
+        Yields a function ``call(args) -> (status, value)`` like :meth:`call`'s result. The kernel
+        runs one cell that answers call after call until the socket closes (lesson 04 asks a
+        controller for a command 150 times per episode). A call that times out or kills the kernel
+        ends the stream: later calls return that status without running.
+        """
+        timeout = timeout or self.call_timeout
+        path = os.path.join(self._sockets, "calls.sock")
+        server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        server.bind(path)
+        os.chmod(path, 0o777)  # the sandbox's user connects to it
+        server.listen(1)
+        server.settimeout(max(1.0, min(30.0, self.remaining())))
+        broken = None
+        connection = channel = None
+        try:
+            self.client.kc.execute(f"__q1grade__['serve']({name!r}, {path!r})", store_history=False)
+            try:
+                connection, _ = server.accept()
+            except OSError:
+                broken = ("error", "the kernel did not take the calls (it may have crashed)")
+            channel = connection.makefile("rwb") if connection else None
+
+            def call(args):
+                nonlocal broken
+                if broken:
+                    return broken
+                if self.remaining() <= 0:
+                    return "timeout", "the notebook's time limit ran out"
+                connection.settimeout(max(0.1, min(timeout, self.remaining())))
+                try:
+                    channel.write(json.dumps([prelude.encode(arg) for arg in args]).encode() + b"\n")
+                    channel.flush()
+                    line = channel.readline(prelude.MAX_RESULT_CHARS + 2)
+                except (TimeoutError, socket.timeout):
+                    broken = ("timeout", f"took longer than {timeout:g} s")
+                    return broken
+                except OSError:
+                    line = b""
+                if not line:
+                    broken = ("died", "the kernel crashed during the call")
+                    return broken
+                return _decoded(line)
+
+            yield call
+        finally:
+            if connection is not None:  # the file object too: the socket closes with its last user
+                channel.close()
+                connection.close()
+            server.close()
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+            if self.client is not None:
+                # The serving cell ends when the socket closes; a call still running is interrupted,
+                # and a kernel that does not come back is rebuilt.
+                if broken:
+                    with contextlib.suppress(Exception):
+                        run_sync(self.client.km.interrupt_kernel)()
+                if not self._responsive(wait=3):
+                    self._restart()
 
     def _restart(self):
         self.close()
@@ -244,11 +359,18 @@ def _result(cell):
         errors = [o for o in cell.outputs if o.get("output_type") == "error"]
         detail = f" ({errors[-1].get('ename')})" if errors else ""
         return "error", f"no result came back from the kernel{detail}"
+    return _decoded(texts[-1])
+
+
+def _decoded(text):
+    """``(status, value)`` from the kernel's JSON reply; anything malformed is the call's error."""
     try:
-        payload = json.loads(texts[-1])
+        payload = json.loads(text)
         status = payload["status"]
         if status == "ok":
             return "ok", prelude.decode(payload["value"])
+        if status not in ("error", "missing"):
+            raise ValueError(status)
         return status, str(payload.get("reason", "failed"))[:300]
-    except (ValueError, KeyError, TypeError) as error:
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
         return "error", f"the result could not be read as plain data ({type(error).__name__})"

@@ -7,6 +7,7 @@ the detected :class:`~q1course.vision.Target` (or ``None``) as JSON, its ``Twist
 as JSON. So the student's code cannot see or move the world, and the verdict is the physics'.
 """
 
+import contextlib
 import functools
 
 from q1course import loop, sim
@@ -54,13 +55,13 @@ class _Broken(Exception):
 class _Remote:
     """A controller for :func:`loop.follow` whose decisions are made in the student's kernel."""
 
-    def __init__(self, caller):
-        self.caller = caller
+    def __init__(self, call):
+        self.call = call  # (args) -> (status, value)
         self.frame = 0
 
     def __call__(self, target):
         self.frame += 1
-        status, value = self.caller(INSTANCE, (target,))
+        status, value = self.call((target,))
         if status != "ok":
             raise _Broken(f"frame {self.frame}: {value}")
         if value is None:
@@ -70,6 +71,13 @@ class _Remote:
         if not fields or any(s is None for s in speeds):
             raise _Broken(f"frame {self.frame}: returned {describe(value)}; a Twist of finite numbers was expected")
         return Twist(*speeds)
+
+
+def _frames(caller):
+    """One call per frame: over the kernel session's stream when it has one (fast), else one by one."""
+    if hasattr(caller, "stream"):
+        return caller.stream(INSTANCE)
+    return contextlib.nullcontext(lambda args: caller(INSTANCE, args))
 
 
 def _episode_cases():
@@ -87,9 +95,10 @@ def _run_episodes(task, caller):
         problem = None if status == "ok" else f"creating {task.function}() failed: {value}"
         if problem is None:
             scenario, seed = case.args
-            with sim.World(seed=seed, scenario=scenario, width=settings["width"], height=settings["height"]) as world:
+            with sim.World(seed=seed, scenario=scenario, width=settings["width"], height=settings["height"]) as world, \
+                    _frames(caller) as call:
                 try:
-                    episode = loop.follow(world, controller=_Remote(caller), duration=settings["duration"],
+                    episode = loop.follow(world, controller=_Remote(call), duration=settings["duration"],
                                           camera_hz=settings["camera_hz"])
                     problem = judge(episode, settings["camera_hz"])
                 except _Broken as error:

@@ -93,35 +93,29 @@ def decode(data, live=False):
     raise ValueError(f"unknown tagged value with keys {sorted(data)}")
 
 
-def _publish(payload):
-    from IPython.display import publish_display_data
-
-    text = json.dumps(payload, allow_nan=False)
-    if len(text) > MAX_RESULT_CHARS:
-        text = json.dumps({"status": "error", "reason": f"result too large ({len(text):,} characters of JSON)"})
-    publish_display_data({MIME: text})
-
-
 def _user_ns():
     return get_ipython().user_ns  # noqa: F821 - defined inside IPython kernels
 
 
-def call(name, args_json, instantiate=False):
-    """Call the student's ``name(*args)`` (or ``name()`` then keep it, if ``instantiate``)."""
-    started = time.perf_counter()
+def _target(name):
+    """The student's callable ``name``, or a ``missing`` payload explaining why there is none."""
     namespace = _user_ns()
     if name not in namespace:
-        _publish({"status": "missing", "reason": f"`{name}` is not defined in the notebook"})
-        return
+        return None, {"status": "missing", "reason": f"`{name}` is not defined in the notebook"}
     target = namespace[name]
     if not callable(target):
-        _publish({"status": "missing", "reason": f"`{name}` is a {type(target).__name__}, not a function"})
-        return
+        return None, {"status": "missing", "reason": f"`{name}` is a {type(target).__name__}, not a function"}
+    return target, None
+
+
+def _invoke(target, args, keep=None):
+    """Call ``target(*args)`` on decoded JSON ``args``; the reply payload (status, value or reason)."""
+    started = time.perf_counter()
     try:
-        args = [decode(arg, live=True) for arg in json.loads(args_json)]
+        args = [decode(arg, live=True) for arg in args]
         value = target(*args)
-        if instantiate:
-            namespace["__q1grade_instance__"] = value
+        if keep is not None:
+            _user_ns()[keep] = value
             value = None
     except BaseException as error:  # SystemExit and KeyboardInterrupt too: they break only this task
         frames = traceback.extract_tb(error.__traceback__)
@@ -138,28 +132,38 @@ def call(name, args_json, instantiate=False):
         except (TypeError, ValueError) as error:
             payload = {"status": "error", "reason": f"returned a value the grader cannot read as data ({error})"}
     payload["seconds"] = time.perf_counter() - started
-    _publish(payload)
+    return payload
 
 
-def marks(modules):
-    """Where each public function and class of ``modules`` ((name, module) pairs) was defined."""
-    found = {}
-    for module_name, module in modules:
-        for attr, obj in sorted(vars(module).items()):
-            if attr.startswith("_"):
-                continue
-            code = getattr(obj, "__code__", None)
-            if code is not None:
-                found[f"{module_name}.{attr}"] = [code.co_filename, code.co_name, code.co_firstlineno]
-            elif isinstance(obj, type):
-                members = {k: getattr(v, "__code__", None) for k, v in vars(obj).items()}
-                found[f"{module_name}.{attr}"] = sorted(
-                    f"{k}:{c.co_filename}:{c.co_firstlineno}" for k, c in members.items() if c is not None)
-    return found
+def _text(payload):
+    text = json.dumps(payload, allow_nan=False)
+    if len(text) > MAX_RESULT_CHARS:
+        text = json.dumps({"status": "error", "reason": f"result too large ({len(text):,} characters of JSON)"})
+    return text
 
 
-def fingerprint():
-    """Publish :func:`marks` of every q1course module loaded in this kernel."""
-    loaded = sorted((name, module) for name, module in sys.modules.items()
-                    if module is not None and (name == "q1course" or name.startswith("q1course.")))
-    _publish({"status": "ok", "value": encode(marks(loaded))})
+def call(name, args_json, instantiate=False):
+    """Call the student's ``name(*args)`` (or ``name()`` then keep it, if ``instantiate``)."""
+    from IPython.display import publish_display_data
+
+    target, payload = _target(name)
+    if target is not None:
+        payload = _invoke(target, json.loads(args_json), "__q1grade_instance__" if instantiate else None)
+    publish_display_data({MIME: _text(payload)})
+
+
+def serve(name, path):
+    """Answer calls of ``name(*args)`` arriving as JSON lines on the Unix socket ``path``, one by one."""
+    import socket
+
+    target, missing = _target(name)
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as connection:
+        connection.connect(path)
+        channel = connection.makefile("rwb")
+        try:
+            for line in channel:
+                payload = missing or _invoke(target, json.loads(line))
+                channel.write(_text(payload).encode() + b"\n")
+                channel.flush()
+        except (OSError, ValueError):  # the grader closed the socket: the calls are over
+            pass

@@ -1,20 +1,28 @@
 """Grade one submitted notebook (runs in its own process, so a crash costs one notebook only).
 
-``python -m q1course.grading.worker NOTEBOOK LESSON RESULT.json --timeout S --cell-timeout S
---call-timeout S [--cases DIR]`` writes ``{"tasks": {id: {"points", "max", "reason"}}, "notes": [...],
-"seconds": s}`` to RESULT.json.
+``python -m q1course.grading.worker NOTEBOOK LESSON RESULT.json [--folder DIR] [--edition DIR]
+[--no-sandbox] --timeout S --cell-timeout S --call-timeout S [--cases DIR]`` writes ``{"tasks": {id:
+{"points", "max", "reason"}}, "notes": [...], "seconds": s}`` to RESULT.json. The worker is
+trusted: it holds the cases and computes the expected answers; the student's kernel runs in the
+sandbox and sees only the inputs of the call in flight. RESULT.json is in a folder the sandbox
+never mounts.
 """
 
 import argparse
 import json
+import shutil
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import nbformat
 
-from . import prelude, static
+from . import sandbox, static
 from .tasks import Outcome, tasks_of, use_cases
+
+MAX_FOLDER_BYTES = 50 << 20
+"""A student's folder larger than this is not copied into the sandbox (the notebook still runs)."""
 
 
 def _zero(tasks, reason):
@@ -26,29 +34,34 @@ def _score(task, outcome):
     return {"points": points, "max": task.points, "reason": outcome.reason}
 
 
-def _reference_fingerprint(names):
-    """The same marks as :func:`prelude.fingerprint`, computed from this (untouched) process."""
-    import importlib
-
-    modules = []
-    for module_name in sorted({n.rsplit(".", 1)[0] for n in names}):
-        try:
-            modules.append((module_name, importlib.import_module(module_name)))
-        except ImportError:
-            continue
-    return prelude.marks(modules)
-
-
-def _tampered(kernel_marks):
-    """Names of q1course objects that differ in the kernel from a clean import, or None."""
-    if kernel_marks is None:
-        return ["(the kernel did not report what q1course looks like)"]
-    reference = _reference_fingerprint(kernel_marks)
-    return sorted(name for name, mark in kernel_marks.items() if reference.get(name) != mark) or None
+def _working_copy(folder, workdir, notes):
+    """Copy the student's own folder (their data files) into the kernel's working directory."""
+    if folder is None:
+        return
+    folder = Path(folder)
+    files = [p for p in folder.rglob("*") if p.is_file() and not p.is_symlink()
+             and ".ipynb_checkpoints" not in p.parts]
+    if sum(p.stat().st_size for p in files) > MAX_FOLDER_BYTES:
+        notes.append(f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; it was not copied")
+        return
+    for path in files:
+        target = Path(workdir) / path.relative_to(folder)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, target)
 
 
-def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=10.0):
+def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=10.0, jail=True, edition=None,
+                   folder=None):
     """Grade the notebook at ``path`` as exercise ``lesson``.
+
+    Parameters
+    ----------
+    jail : bool
+        Run the kernel in the :mod:`.sandbox` (False: ``--no-sandbox``).
+    edition : path, optional
+        A student edition of q1course already built for ``lesson`` (else one is built here).
+    folder : path, optional
+        The student's folder, copied as the kernel's working directory.
 
     Returns
     -------
@@ -65,12 +78,6 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
                 "notes": notes, "seconds": time.monotonic() - started}
     report = static.analyse(notebook)
     notes += [f"cell {i + 1} is not valid Python ({msg[:100]})" for i, msg in report.unparsable]
-    if report.monkeypatches or report.dynamic:
-        what = (report.monkeypatches + report.dynamic)[0]
-        kind = "tampers with q1course, the grader or the self-checks" if report.monkeypatches else "runs code the grader cannot read"
-        return {"tasks": _zero(tasks, f"the notebook {kind} ({what}); it earns nothing"),
-                "notes": notes, "seconds": time.monotonic() - started}
-
     results, to_run = {}, []
     for task in tasks:
         used = static.uses_of(task.function, task.forbidden, report)
@@ -82,18 +89,23 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
 
     from .kernel import Session
 
-    with tempfile.TemporaryDirectory(prefix="q1grade-") as workdir:
-        session = Session(notebook, workdir, cell_timeout, call_timeout, started + timeout)
+    with tempfile.TemporaryDirectory(prefix="q1grade-") as scratch:
+        workdir = Path(scratch) / "work"
+        workdir.mkdir()
+        _working_copy(folder, workdir, notes)
+        limits = None
+        if jail:
+            if edition is None:
+                from .edition import build
+
+                edition = build(lesson, Path(scratch) / "edition")
+            limits = {"edition": str(edition), "limits": sandbox.Limits(cpu_seconds=int(timeout) + 30)}
+        session = Session(notebook, workdir, cell_timeout, call_timeout, started + timeout, limits)
         try:
             session.start()
-            tampered = _tampered(session.fingerprint())
-            if tampered:
-                reason = f"q1course was modified in the kernel ({', '.join(tampered[:3])}); the notebook earns nothing"
-                results = _zero(tasks, reason)
-                to_run = []
             for task in to_run:
                 try:
-                    results[task.id] = _score(task, task.grade(session.call))
+                    results[task.id] = _score(task, task.grade(session))
                 except Exception as error:  # a task's own runner failed on this submission's data
                     results[task.id] = _score(task, Outcome(0, 1, f"grader error, please report it ({type(error).__name__}: {error})"))
         except Exception as error:  # kernel would not start or kept dying: what is left earns nothing
@@ -117,9 +129,13 @@ def main(argv=None):
     parser.add_argument("--cell-timeout", type=float, default=60.0)
     parser.add_argument("--call-timeout", type=float, default=10.0)
     parser.add_argument("--cases", default=None, help="folder of the instructor's case files")
+    parser.add_argument("--edition", default=None, help="student edition of q1course built for LESSON")
+    parser.add_argument("--folder", default=None, help="the student's folder (copied as the working directory)")
+    parser.add_argument("--no-sandbox", action="store_true")
     args = parser.parse_args(argv)
     use_cases(args.cases)  # a command-line argument, not an environment variable the kernel would inherit
-    result = grade_notebook(args.notebook, args.lesson, args.timeout, args.cell_timeout, args.call_timeout)
+    result = grade_notebook(args.notebook, args.lesson, args.timeout, args.cell_timeout, args.call_timeout,
+                            jail=not args.no_sandbox, edition=args.edition, folder=args.folder)
     with open(args.result, "w", encoding="utf-8") as handle:
         json.dump(result, handle)
     return 0

@@ -1,0 +1,167 @@
+"""The bubblewrap sandbox a graded kernel runs in (Linux).
+
+:func:`command` wraps a kernel's command line so that the kernel sees only: the system's
+``/usr`` (and the usual ``/bin``, ``/lib`` links, a few ``/etc`` files), the grader's Python
+read-only, the exercise's student edition of q1course (:mod:`.edition`) where the package lives,
+a private tmpfs ``/tmp`` and ``HOME``, a writable copy of the submission's folder and the folder of
+the kernel's connection sockets. It has its own user, PID, IPC, UTS and network namespaces (no
+network at all), dies with the worker, and has limits on processes, address space, file size and
+CPU time, so a fork or memory bomb costs its own notebook.
+
+Run as root, the sandbox is built by root (so it can bind an interpreter under ``/root``) and the
+kernel then drops to ``nobody`` (uid 65534) in a user namespace of its own: the kernel would
+ignore the process limit as uid 0. Run as another user, bwrap builds an unprivileged user
+namespace and the kernel keeps that user's uid outside.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+NOBODY = 65534
+HOME = "/home/student"
+WORK = "/home/student/work"
+_TOOLS = ("bwrap", "prlimit", "setpriv", "unshare")
+_ETC = ("alternatives", "ld.so.cache", "ld.so.conf", "ld.so.conf.d", "fonts", "localtime", "passwd",
+        "group", "nsswitch.conf", "mime.types")
+"""/etc entries a Python kernel with matplotlib and OpenGL needs; nothing else of /etc."""
+_PASSED_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "EGL_PLATFORM", "LIBGL_ALWAYS_SOFTWARE")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Resource limits of a sandboxed kernel (each applies to the kernel and what it starts)."""
+
+    processes: int = 128
+    """Tasks (processes and threads) of the kernel's user in its namespace."""
+    memory_bytes: int = 4 << 30
+    """Address space of each process (bytes)."""
+    file_bytes: int = 256 << 20
+    """Largest file a process may write (bytes); also the size of /tmp and HOME."""
+    cpu_seconds: int = 600
+    """CPU time of each process (seconds)."""
+
+
+class Unavailable(RuntimeError):
+    """The sandbox cannot start on this machine (the message says why and what to install)."""
+
+
+def _as_root():
+    return os.geteuid() == 0
+
+
+def check():
+    """Raise :class:`Unavailable` unless a sandboxed process can start here; return nothing."""
+    if not sys.platform.startswith("linux"):
+        raise Unavailable(f"the grading sandbox needs Linux (bubblewrap); this is {sys.platform}. "
+                          "Grade on Linux, or pass --no-sandbox for submissions you trust")
+    missing = [tool for tool in _TOOLS if shutil.which(tool) is None]
+    if missing:
+        raise Unavailable(f"the grading sandbox needs {', '.join(missing)} on PATH: install the Debian "
+                          "packages bubblewrap and util-linux (`make system-libs` as root, or "
+                          "`sudo apt-get install bubblewrap util-linux`), or pass --no-sandbox")
+    probe = subprocess.run(_bwrap_prefix() + _system_binds() + ["true"], capture_output=True, text=True,
+                           timeout=30)
+    if probe.returncode != 0:
+        detail = (probe.stderr.strip().splitlines() or [""])[-1][:200]
+        raise Unavailable(f"bubblewrap could not start a sandbox ({detail}); user namespaces may be "
+                          "disabled (sysctl kernel.unprivileged_userns_clone=1, or "
+                          "user.max_user_namespaces > 0), or pass --no-sandbox")
+
+
+def _bwrap_prefix():
+    common = ["bwrap", "--die-with-parent", "--new-session", "--unshare-pid", "--unshare-net",
+              "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try", "--hostname", "sandbox"]
+    if _as_root():
+        # Built by root without a user namespace; the payload drops to nobody (see the module doc).
+        return common + ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]
+    return common + ["--unshare-user", "--disable-userns"]
+
+
+def _system_binds():
+    args = ["--ro-bind", "/usr", "/usr"]
+    for name in ("bin", "sbin", "lib", "lib32", "lib64"):
+        path = Path("/") / name
+        if path.is_symlink():
+            args += ["--symlink", os.readlink(path), str(path)]
+        elif path.is_dir():
+            args += ["--ro-bind", str(path), str(path)]
+    for name in _ETC:
+        if (Path("/etc") / name).exists():
+            args += ["--ro-bind", f"/etc/{name}", f"/etc/{name}"]
+    return args + ["--proc", "/proc", "--dev", "/dev"]
+
+
+def _python_roots():
+    """Folders the grader's interpreter and its packages live in (the venv and the base Python)."""
+    roots = {Path(p).resolve() for p in (sys.prefix, sys.base_prefix, sys.exec_prefix, sys.base_exec_prefix)}
+    roots.add(Path(os.path.realpath(sys.executable)).parent.parent)
+    # A root inside another is bound with it; keep the outermost ones only.
+    return sorted(r for r in roots if not any(o != r and o in r.parents for o in roots))
+
+
+def _ancestor_dirs(paths, made):
+    """``--dir`` options for the parents of each path (bwrap would make them mode 0700)."""
+    args = []
+    for path in paths:
+        for parent in reversed(Path(path).parents):
+            if str(parent) != "/" and str(parent) not in made:
+                made.add(str(parent))
+                args += ["--perms", "0755", "--dir", str(parent)]
+    return args
+
+
+def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()):
+    """The command line that runs ``kernel_argv`` inside the sandbox.
+
+    Parameters
+    ----------
+    kernel_argv : list of str
+        The kernel's own command (``sys.executable -m ipykernel_launcher -f CONNECTION``).
+    work : path
+        The submission's working copy; the kernel's ``WORK`` folder and current directory.
+    sockets : path
+        Folder of the connection file and the ``ipc`` sockets, bound at the same path.
+    edition : path
+        The student edition of q1course, bound read-only over ``package_dir``.
+    package_dir : path
+        Where q1course is installed (the real one is not reachable inside).
+    limits : Limits
+    """
+    package_dir = Path(package_dir)
+    made = {"/usr", "/tmp", "/proc", "/dev", "/home", HOME}
+    args = _bwrap_prefix() + _system_binds()
+    for folder in ("/tmp", HOME):  # first, so that binds below them are not hidden by the tmpfs
+        args += ["--perms", "1777", "--size", str(limits.file_bytes), "--tmpfs", folder]
+    roots = [str(r) for r in _python_roots()]
+    args += _ancestor_dirs(roots + [str(package_dir), str(sockets)], made)
+    for root in roots:
+        args += ["--ro-bind", root, root]
+    args += ["--bind", str(work), WORK, "--bind", str(sockets), str(sockets),
+             "--ro-bind", str(edition), str(package_dir), "--chdir", WORK, "--clearenv"]
+    env = {"HOME": HOME, "TMPDIR": "/tmp", "LANG": "C.UTF-8", "PATH": f"{Path(sys.executable).parent}:/usr/bin:/bin",
+           "PYTHONPATH": str(package_dir.parent), "PYTHONHASHSEED": "0", "PYTHONDONTWRITEBYTECODE": "1",
+           "MPLBACKEND": "Agg", "USER": "student", "LOGNAME": "student"}
+    env.update({k: os.environ[k] for k in _PASSED_ENV if k in os.environ})
+    for key, value in env.items():
+        args += ["--setenv", key, value]
+    payload = ["prlimit", f"--nproc={limits.processes}", f"--as={limits.memory_bytes}",
+               f"--fsize={limits.file_bytes}", f"--cpu={limits.cpu_seconds}", "--core=0", "--"]
+    if _as_root():
+        payload = ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups", "--inh-caps=-all",
+                   "unshare", "--user", "--"] + payload
+    return args + ["--"] + payload + list(kernel_argv)
+
+
+def hand_over(*paths):
+    """Make ``paths`` (folders, recursively, and files) the sandboxed kernel's own when run as root."""
+    if not _as_root():
+        return
+    for path in paths:
+        path = Path(path)
+        targets = [path, *path.rglob("*")] if path.is_dir() else [path]
+        for target in targets:
+            os.chown(target, NOBODY, NOBODY, follow_symlinks=False)
