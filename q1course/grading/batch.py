@@ -36,9 +36,10 @@ def lesson_of(path):
             return exercise
     except (OSError, ValueError, AttributeError):
         pass
-    match = re.search(r"(?:^|[^0-9])(0[1-4])_", path.name)
-    if match:
-        return next(name for name in LESSONS if name.startswith(match.group(1) + "_"))
+    for match in re.finditer(r"(?:^|[^0-9])([0-9]{2})_", path.name):
+        found = [name for name in LESSONS if name.startswith(match.group(1) + "_")]
+        if found:
+            return found[0]
     return None
 
 
@@ -76,18 +77,73 @@ def _kill_group(pgid):
         pass
 
 
+_RUNNING = set()
+"""Process group ids of the workers running now (each worker's sandbox dies with its worker)."""
+_RUNNING_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+"""Set on Ctrl-C or SIGTERM: no worker starts any more."""
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]+")
+MAX_REASON_CHARS = 400
+
+
+def one_line(text, limit=MAX_REASON_CHARS):
+    """``text`` as one printable line: control characters and line breaks become spaces, cut at ``limit``."""
+    line = _CONTROL.sub(" ", str(text)).strip()
+    return line if len(line) <= limit else line[:limit - 3] + "..."
+
+
+def validated(result, lesson):
+    """The worker's ``result`` checked against ``lesson``'s tasks, reasons made one line; else raise ValueError.
+
+    Every task of the lesson, no other, each with ``0 <= points <= max`` (a number) and the
+    task's own ``max``; notes a list of strings.
+    """
+    tasks = {task.id: task for task in tasks_of(lesson)}
+    if not isinstance(result, dict) or not isinstance(result.get("tasks"), dict):
+        raise ValueError("not a result object")
+    if set(result["tasks"]) != set(tasks):
+        raise ValueError(f"tasks {sorted(result['tasks'])[:6]} are not the lesson's")
+    clean = {}
+    for task_id, graded in result["tasks"].items():
+        points = graded.get("points") if isinstance(graded, dict) else None
+        if isinstance(points, bool) or not isinstance(points, (int, float)) or not 0 <= points <= tasks[task_id].points:
+            raise ValueError(f"{task_id}: points {points!r} outside 0..{tasks[task_id].points}")
+        if graded.get("max") != tasks[task_id].points or not isinstance(graded.get("reason", ""), str):
+            raise ValueError(f"{task_id}: wrong maximum or reason")
+        clean[task_id] = {"points": round(float(points), 2), "max": tasks[task_id].points,
+                          "reason": one_line(graded.get("reason", ""))}
+    notes = result.get("notes", [])
+    if not isinstance(notes, list) or not all(isinstance(note, str) for note in notes):
+        raise ValueError("notes are not a list of strings")
+    seconds = result.get("seconds", 0.0)
+    return {"tasks": clean, "notes": [one_line(note) for note in notes],
+            "seconds": float(seconds) if isinstance(seconds, (int, float)) else 0.0}
+
+
 def _run_worker(notebook, lesson, limits):
-    """Grade one notebook in a child process group; never raises."""
+    """Grade one notebook in a child process group; never raises.
+
+    Returns the validated result, or ``{"failed": reason, "notes": [...]}`` when the notebook
+    could not be graded (its cells stay empty and the next run tries again).
+    """
     started = time.monotonic()
+    # The result file is in a private folder of this process, which no sandbox ever mounts.
     with tempfile.TemporaryDirectory(prefix="q1grade-result-") as scratch:
         result_path = Path(scratch) / "result.json"
         command = [sys.executable, "-m", "q1course.grading.worker", str(notebook), lesson, str(result_path),
                    "--timeout", str(limits["timeout"]), "--cell-timeout", str(limits["cell_timeout"]),
                    "--call-timeout", str(limits["call_timeout"])]
-        if limits.get("cases"):
-            command += ["--cases", str(limits["cases"])]
-        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                   start_new_session=True)
+        for option in ("cases", "edition", "folder"):
+            if limits.get(option):
+                command += [f"--{option}", str(limits[option])]
+        if limits.get("no_sandbox"):
+            command.append("--no-sandbox")
+        with _RUNNING_LOCK:
+            if _STOPPING.is_set():
+                return {"failed": "not graded: the batch was interrupted", "notes": [], "seconds": 0.0}
+            process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                       start_new_session=True)
+            _RUNNING.add(process.pid)
         try:
             _, stderr = process.communicate(timeout=limits["timeout"] + 60)
             if process.returncode != 0:
@@ -99,18 +155,18 @@ def _run_worker(notebook, lesson, limits):
             _kill_group(process.pid)
             process.communicate()
             failure = f"the notebook ran past its time limit of {limits['timeout']:g} s"
-        # Anything the worker left behind in its own process group. Not the kernel: jupyter_client
-        # starts it in a session of its own; the worker shuts it down, and a kernel whose worker
-        # was killed exits by itself (ipykernel polls for its parent, JPY_PARENT_PID).
+        finally:
+            with _RUNNING_LOCK:
+                _RUNNING.discard(process.pid)
+        # Anything the worker left behind in its own process group. The kernel's sandbox dies with
+        # the worker (bwrap --die-with-parent), and with it everything the notebook started.
         _kill_group(process.pid)
         if failure is None:
             try:
-                return json.loads(result_path.read_text())
-            except (OSError, ValueError):
-                failure = "the grader's worker wrote no result"
-    reason = f"not graded: {failure}"
-    tasks = {t.id: {"points": 0, "max": t.points, "reason": reason} for t in tasks_of(lesson)}
-    return {"tasks": tasks, "notes": [failure], "seconds": time.monotonic() - started}
+                return validated(json.loads(result_path.read_text()), lesson)
+            except (OSError, ValueError) as error:
+                failure = f"the grader's worker wrote no valid result ({one_line(error, 150)})"
+    return {"failed": one_line(f"not graded: {failure}"), "notes": [], "seconds": time.monotonic() - started}
 
 
 def columns(lessons):
@@ -129,60 +185,81 @@ def read_gradebook(path):
         return rows, [name for name in (reader.fieldnames or []) if name not in ("student", "total")]
 
 
-def write_gradebook(path, rows, task_columns):
-    """Write ``rows`` atomically: a reader sees the old file or the new one, never half of one."""
+def _atomic_write(path, write, mode=0o644):
+    """Call ``write(handle)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    A reader sees the old file or the new one, never half of one. A file keeps its mode; a new
+    one gets ``mode``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     descriptor, temporary = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(descriptor, "w", newline="", encoding="utf-8") as handle:
-            writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
-            writer.writeheader()
-            for student in sorted(rows):
-                writer.writerow(rows[student])
+            write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        # mkstemp makes the file private (0600); a gradebook keeps its mode, a new one is 0644.
-        os.chmod(temporary, path.stat().st_mode & 0o777 if path.exists() else 0o644)
+        os.chmod(temporary, path.stat().st_mode & 0o777 if path.exists() else mode)
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)
         raise
 
 
+def write_gradebook(path, rows, task_columns):
+    """Write ``rows`` atomically (see :func:`_atomic_write`), sorted by student."""
+    def write(handle):
+        writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
+        writer.writeheader()
+        for student in sorted(rows):
+            writer.writerow(rows[student])
+
+    _atomic_write(path, write)
+
+
 def _points(value):
     return f"{value:g}"
 
 
-def student_row(student, results, lessons, kept=None, kept_feedback=""):
-    """A gradebook row and a feedback text from the workers' results for one student.
+def _filled(row, lesson):
+    return any(row.get(task.id) not in (None, "") for task in tasks_of(lesson))
 
-    A task of a lesson not submitted gets an empty cell (it counts 0 in the total), so a later
-    run grades it once it is submitted. ``kept`` is the student's row from an earlier run: its
-    cells of other lessons stay, ``kept_feedback`` (that run's text) keeps their sections, and
-    the total is summed again over the whole row.
+
+def student_row(student, results, kept=None, kept_feedback=""):
+    """A gradebook row and a feedback text for one student, from this run's ``results`` and the last.
+
+    ``results`` maps each lesson handled now to a worker's result, ``{"failed": reason}`` (not
+    graded: empty cells) or ``{"missing": reason}`` (not submitted: empty cells, unless an
+    earlier run graded it). Every other cell of ``kept`` (the student's row from an earlier run)
+    and every other section of ``kept_feedback`` stays; the total is summed over the whole row.
     """
-    row, lines = {"student": student}, []
-    kept_lessons = set()
-    if kept:
-        kept_lessons = {lesson for lesson in LESSONS if lesson not in lessons
-                        and any(kept.get(task.id) not in (None, "") for task in tasks_of(lesson))}
-        row.update({task.id: kept[task.id] for lesson in kept_lessons for task in tasks_of(lesson)
-                    if task.id in kept})
-        lines += [line for section, line in _sections(kept_feedback) if section in kept_lessons]
-    for lesson in sorted(lessons):
-        result = results.get(lesson)
-        lines.append(f"== {lesson} ==")
+    kept = kept or {}
+    row = {"student": student, **{k: v for k, v in kept.items() if k not in ("student", "total")}}
+    sections = {}
+    for lesson, line in _sections(kept_feedback):
+        sections.setdefault(lesson, []).append(line)
+    for lesson in sorted(results):
+        result = results[lesson]
+        if "missing" in result and _filled(kept, lesson):
+            continue  # graded before, not in the folder now: the grade stays
+        lines = [f"== {lesson} =="]
+        problem = result.get("failed") or result.get("missing")
         for task in tasks_of(lesson):
-            graded = result["tasks"][task.id] if result else {"points": 0, "reason": "not submitted"}
-            row[task.id] = _points(graded["points"]) if result else ""
-            reason = graded["reason"] or "all cases right"
-            lines.append(f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}")
-        for note in (result or {}).get("notes", []):
-            lines.append(f"  note: {note}")
+            if problem:
+                row[task.id] = ""
+                lines.append(f"{task.id:<28} {'-':>5} / {task.points:<3} {problem}")
+            else:
+                graded = result["tasks"][task.id]
+                row[task.id] = _points(graded["points"])
+                reason = graded["reason"] or "all cases right"
+                lines.append(f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}")
+        lines += [f"  note: {note}" for note in result.get("notes", [])]
+        sections[lesson] = lines
+    shown = [lesson for lesson in LESSONS if lesson in sections]
     total = sum(float(row[task.id]) for lesson in LESSONS for task in tasks_of(lesson) if row.get(task.id))
-    possible = sum(task.points for lesson in set(lessons) | kept_lessons for task in tasks_of(lesson))
+    possible = sum(task.points for lesson in shown for task in tasks_of(lesson))
     row["total"] = _points(round(total, 2))
+    lines = [line for lesson in shown for line in sections[lesson]]
     lines.append(f"TOTAL {_points(round(total, 2))} / {possible}")
     return row, "\n".join(lines) + "\n"
 
@@ -195,7 +272,7 @@ def _sections(feedback):
             lesson = line[3:-3]
         elif line.startswith("TOTAL "):
             continue
-        if lesson is not None:
+        if lesson in LESSONS:
             yield lesson, line
 
 
@@ -204,9 +281,35 @@ def graded_lessons(row):
     return {lesson for lesson in LESSONS if all(row.get(task.id) not in (None, "") for task in tasks_of(lesson))}
 
 
+def merge(paths, out):
+    """Merge gradebooks of shards into ``out``; raise ValueError on a cell two of them fill differently."""
+    rows, conflicts = {}, []
+    for path in paths:
+        if not Path(path).is_file():
+            raise ValueError(f"--merge: no gradebook at {path}")
+        found, _ = read_gradebook(path)
+        for student, row in found.items():
+            merged = rows.setdefault(student, {"student": student})
+            for column, value in row.items():
+                if column in ("student", "total") or value in (None, ""):
+                    continue
+                if merged.get(column, "") not in ("", value):
+                    conflicts.append(f"{student} {column}: {merged[column]} vs {value} ({path})")
+                merged[column] = value
+    if conflicts:
+        raise ValueError(f"--merge: {len(conflicts)} cells differ between gradebooks, e.g. {conflicts[0]}; "
+                         "nothing written")
+    used = {column for row in rows.values() for column in row}
+    task_columns = [c for c in columns(LESSONS) if c in used]
+    for row in rows.values():
+        row["total"] = _points(round(sum(float(row[c]) for c in task_columns if row.get(c)), 2))
+    write_gradebook(out, rows, task_columns)
+    return rows
+
+
 def _parser():
     parser = argparse.ArgumentParser(prog="q1course grade", description="Grade exercise notebooks.")
-    parser.add_argument("submissions", help="folder with one folder or notebook per student")
+    parser.add_argument("submissions", nargs="?", help="folder with one folder or notebook per student")
     parser.add_argument("--out", default="gradebook.csv", help="gradebook CSV (default: gradebook.csv)")
     parser.add_argument("--feedback", default=None,
                         help="folder for one feedback file per student (default: <out stem>_feedback)")
@@ -216,9 +319,14 @@ def _parser():
     parser.add_argument("--call-timeout", type=float, default=10.0, help="seconds per graded call (default: 10)")
     parser.add_argument("--lessons", default=None,
                         help="comma-separated exercises to grade, e.g. 01,02 (default: those submitted)")
-    parser.add_argument("--regrade", action="store_true", help="grade again students already in the gradebook")
+    parser.add_argument("--regrade", action="store_true",
+                        help="grade again the students and exercises chosen, even those already graded")
     parser.add_argument("--cases", default=None, metavar="DIR",
                         help="folder of your own hidden cases NN_*.json (default: the shipped, public ones)")
+    parser.add_argument("--no-sandbox", action="store_true",
+                        help="run kernels without the bubblewrap sandbox (only for submissions you trust)")
+    parser.add_argument("--merge", nargs="+", metavar="CSV", default=None,
+                        help="merge the gradebooks of shards into --out instead of grading")
     return parser
 
 
@@ -234,10 +342,36 @@ def _choose_lessons(option, students):
     return sorted(set(chosen))
 
 
+class _Stop(BaseException):
+    """SIGTERM, raised in the main thread like Ctrl-C's KeyboardInterrupt."""
+
+
+def _stop(signum, frame):
+    raise _Stop()
+
+
+def _editions(lessons, folder):
+    """A student edition of q1course per lesson, built once for the batch into ``folder``."""
+    from .edition import build
+
+    return {lesson: build(lesson, Path(folder) / lesson / "q1course") for lesson in lessons}
+
+
 def main(argv=None):
     """``q1course grade SUBMISSIONS --out gradebook.csv [--jobs N] [--timeout S] ...``; exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
+    out = Path(args.out)
+    if args.merge:
+        try:
+            rows = merge(args.merge, out)
+        except ValueError as error:
+            print(f"q1course grade: {error}", file=sys.stderr)
+            return 1
+        print(f"merged {len(args.merge)} gradebooks ({len(rows)} students) into {out}")
+        return 0
+    if args.submissions is None:
+        parser.error("SUBMISSIONS is required (or --merge A.csv B.csv ... --out ALL.csv)")
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
     for name in ("timeout", "cell_timeout", "call_timeout"):
@@ -254,56 +388,102 @@ def main(argv=None):
         missing = [case_file(lesson, cases).name for lesson in lessons if not case_file(lesson, cases).is_file()]
         if missing:
             parser.error(f"--cases: {cases} must hold the case file of each exercise graded; missing {', '.join(missing)}")
-    out = Path(args.out)
+    for path in unplaced:
+        print(f"q1course grade: skipped {path}: not an exercise notebook of {', '.join(n[:2] for n in LESSONS)}"
+              " (or a second copy)", file=sys.stderr)
+    if not students:
+        print(f"q1course grade: no submissions in {args.submissions} (expected a folder or a notebook per "
+              f"student); {out} not written", file=sys.stderr)
+        return 1
+    if args.no_sandbox:
+        print("q1course grade: WARNING: --no-sandbox: the students' code runs as you, with your files and "
+              "network; grades are only as honest as the students", file=sys.stderr)
+    else:
+        from . import sandbox
+
+        try:
+            sandbox.check()
+        except sandbox.Unavailable as error:
+            print(f"q1course grade: {error}", file=sys.stderr)
+            return 2
     feedback_dir = Path(args.feedback) if args.feedback else out.with_name(out.stem + "_feedback")
     feedback_dir.mkdir(parents=True, exist_ok=True)
-    rows, old_columns = ({}, []) if args.regrade else read_gradebook(out)
+    rows, old_columns = read_gradebook(out)
+    had_rows = bool(rows)
     known = columns(LESSONS)
     task_columns = [c for c in known if c in set(columns(lessons)) | set(old_columns)]
-    # Resume per student and lesson: what an earlier run graded stays, the rest is graded now.
-    todo, wanted = {}, {}  # student -> {lesson: notebook} to grade now; -> lessons their row gets now
+    # Resume per student and lesson: what an earlier run graded stays, the rest is graded now;
+    # --regrade grades the chosen lessons of the students found again, and only those cells change.
+    todo = {}  # student -> {lesson: notebook or None (not submitted)}
     for s, found in students.items():
-        missing = [lesson for lesson in lessons if lesson not in graded_lessons(rows.get(s, {}))
-                   and (lesson in found or s not in rows)]
-        if missing:
-            todo[s] = {lesson: found[lesson] for lesson in missing if lesson in found}
-            wanted[s] = missing
-    for path in unplaced:
-        print(f"q1course grade: skipped {path}: not an exercise notebook 01-04 (or a second copy)", file=sys.stderr)
-    limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout, "call_timeout": args.call_timeout,
-              "cases": cases}
-    jobs = [(s, lesson, path) for s, found in todo.items() for lesson, path in found.items()]
-    kept = {s: rows.get(s) for s in todo}
+        done = set() if args.regrade else graded_lessons(rows.get(s, {}))
+        todo_lessons = {lesson: found.get(lesson) for lesson in lessons if lesson not in done}
+        if todo_lessons:
+            todo[s] = todo_lessons
+    jobs = [(s, lesson, path) for s, found in todo.items() for lesson, path in found.items() if path]
     results = {s: {} for s in todo}
     lock = threading.Lock()
     started = time.monotonic()
+    root = Path(args.submissions)
 
     def finish(student):
+        """Write the student's row and feedback with what is known so far (atomically, both)."""
         feedback = feedback_dir / f"{student}.txt"
-        old = feedback.read_text(encoding="utf-8") if kept[student] and feedback.exists() else ""
-        row, text = student_row(student, results[student], wanted[student], kept[student], old)
-        feedback.write_text(text, encoding="utf-8")
+        old = feedback.read_text(encoding="utf-8") if feedback.exists() else ""
+        row, text = student_row(student, results[student], rows.get(student), old)
+        _atomic_write(feedback, lambda handle: handle.write(text))
         rows[student] = row
         write_gradebook(out, rows, task_columns)
 
+    for student, found in todo.items():  # lessons not submitted: known at once
+        results[student].update({lesson: {"missing": "not submitted"} for lesson, path in found.items() if not path})
+        if results[student]:
+            finish(student)
+    graded = 0
+    previous = signal.signal(signal.SIGTERM, _stop) if threading.current_thread() is threading.main_thread() else None
+    scratch = tempfile.TemporaryDirectory(prefix="q1grade-batch-")
     from tqdm import tqdm
 
-    for student, found in todo.items():  # students with nothing to grade still get a row
-        if not found:
-            finish(student)
-    pending = {s: sum(1 for j in jobs if j[0] == s) for s in todo}
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool, \
-            tqdm(total=len(jobs), unit="nb", desc="grading", file=sys.stderr, disable=None) as bar:
-        futures = {pool.submit(_run_worker, path, lesson, limits): (s, lesson) for s, lesson, path in jobs}
-        for future in as_completed(futures):
-            student, lesson = futures[future]
-            with lock:
-                results[student][lesson] = future.result()
-                pending[student] -= 1
-                if pending[student] == 0:
-                    finish(student)
-            bar.update(1)
+    pool = None
+    _STOPPING.clear()
+    try:
+        editions = {} if args.no_sandbox else _editions({lesson for _, lesson, _ in jobs}, scratch.name)
+        pool = ThreadPoolExecutor(max_workers=args.jobs)
+        with tqdm(total=len(jobs), unit="nb", desc="grading", file=sys.stderr, disable=None) as bar:
+            futures = {}
+            for s, lesson, path in jobs:
+                limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout,
+                          "call_timeout": args.call_timeout, "cases": cases, "no_sandbox": args.no_sandbox,
+                          "edition": editions.get(lesson), "folder": root / s if (root / s).is_dir() else None}
+                futures[pool.submit(_run_worker, path, lesson, limits)] = (s, lesson)
+            try:
+                for future in as_completed(futures):
+                    student, lesson = futures[future]
+                    with lock:
+                        results[student][lesson] = future.result()
+                        graded += "failed" not in results[student][lesson]
+                        finish(student)
+                    bar.update(1)
+            finally:
+                pool.shutdown(wait=False, cancel_futures=True)
+    except (KeyboardInterrupt, _Stop):
+        with _RUNNING_LOCK:
+            _STOPPING.set()
+            for pgid in list(_RUNNING):
+                _kill_group(pgid)
+        if pool is not None:
+            pool.shutdown(wait=True)
+        print(f"q1course grade: interrupted; {out} holds what finished, run the same command to go on",
+              file=sys.stderr)
+        return 130
+    finally:
+        scratch.cleanup()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     seconds = time.monotonic() - started
-    print(f"graded {len(jobs)} notebooks of {len(todo)} students in {seconds:.1f} s "
-          f"(grades already in {out} kept); gradebook: {out}, feedback: {feedback_dir}/")
+    failed = len(jobs) - graded
+    kept = f"; the other grades already in {out} kept" if had_rows else ""
+    print(f"graded {graded} notebooks of {len(todo)} students in {seconds:.1f} s"
+          f"{f' ({failed} could not be graded: run again to retry)' if failed else ''}{kept}; "
+          f"gradebook: {out}, feedback: {feedback_dir}/")
     return 0

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import q1course
 
-from .tasks import LESSONS, tasks_of
+from .tasks import tasks_of
 
 _LEFT_OUT = ("cases", "lesson[0-9]*.py", "__pycache__", "*.pyc")
 """What a graded kernel never gets: hidden cases, the modules computing expected answers, bytecode."""
