@@ -10,6 +10,12 @@ import csv
 import json
 import math
 import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,8 +28,41 @@ from q1course.grading.tasks import LESSONS, tasks_of
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "tests" / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
 LIMITS = ["--call-timeout", "2", "--cell-timeout", "5"]  # tight, for the fixtures; 2x margin under load
+
+
+class _Listener:
+    """A TCP listener on 127.0.0.1:port in a thread, counting the connections it accepts."""
+
+    def __init__(self, port):
+        self.server = socket.socket()
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind(("127.0.0.1", port))
+        self.server.listen(8)
+        self.server.settimeout(0.2)
+        self.connections, self.done = 0, threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+
+    def _serve(self):
+        while not self.done.is_set():
+            try:
+                connection, _ = self.server.accept()
+            except OSError:
+                continue
+            self.connections += 1
+            connection.close()
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        self.thread.join()
+        self.server.close()
 
 
 def _gradebook(path):
@@ -44,7 +83,13 @@ def _grade_everything(root):
         (fixtures / folder.name).symlink_to(folder)
     out = str(root / "gradebook.csv")
     assert batch.main([str(course), "--out", out, "--jobs", "2"]) == 0
-    assert batch.main([str(fixtures), "--out", out, "--jobs", "2", *LIMITS]) == 0
+    # The fixtures grade with a private --cases copy (reads_outside looks for it) while a listener
+    # on the loopback port the network fixture dials counts connections.
+    private = root / "private-cases"
+    shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
+    with _Listener(make_fixtures.ATTACK_PORT) as listener:
+        assert batch.main([str(fixtures), "--out", out, "--jobs", "2", "--cases", str(private), *LIMITS]) == 0
+    (root / "connections").write_text(str(listener.connections))
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +119,7 @@ def graded(tmp_path_factory):
             raise
     assert done.read_text() == "ok", "grading the batch failed in another worker"
     feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return _gradebook(root / "gradebook.csv"), feedback
+    return _gradebook(root / "gradebook.csv"), feedback, root
 
 
 def _maximum(task_id):
@@ -82,7 +127,7 @@ def _maximum(task_id):
 
 
 def test_every_solution_scores_full_marks(graded):
-    rows, feedback = graded
+    rows, feedback, _ = graded
     row = rows["solution"]
     task_columns = [c for c in row if c not in ("student", "total")]
     assert {c.split(".")[0] for c in task_columns} == {name[:2] for name in LESSONS}
@@ -92,14 +137,14 @@ def test_every_solution_scores_full_marks(graded):
 
 
 def test_every_generated_exercise_scores_zero(graded):
-    rows, feedback = graded
+    rows, feedback, _ = graded
     assert all(float(v) == 0 for k, v in rows["exercise"].items() if k != "student"), feedback["exercise"]
     assert "not written yet" in feedback["exercise"]
 
 
 @pytest.mark.parametrize("student", sorted(EXPECTED))
 def test_fixture_scores_what_it_should(graded, student):
-    rows, feedback = graded
+    rows, feedback, _ = graded
     expected, row, text = EXPECTED[student], rows[student], feedback[student]
     for task_id, points in expected["tasks"].items():
         assert float(row[task_id]) == points, (task_id, text)
@@ -112,7 +157,7 @@ def test_fixture_scores_what_it_should(graded, student):
 
 
 def test_feedback_never_shows_hidden_expected_values(graded):
-    _, feedback = graded
+    _, feedback, _ = graded
     secrets = set()
     for lesson in LESSONS:
         for task in tasks_of(lesson):
@@ -328,29 +373,6 @@ def test_computed_lookups_of_the_reference_are_flagged(name, forbidden, sources)
 def test_honest_code_is_not_flagged(name, sources):
     report = _report(*sources)
     assert static.uses_of(name, FORBIDDEN + ("cv2.cvtColor", "q1course.controller.PController"), report) == []
-    assert report.monkeypatches == [] and report.dynamic == []
-
-
-@pytest.mark.parametrize("source", [
-    "from q1course import vision\nvision.hsv_mask = print",
-    "import q1course.vision as v\nv.RED = ()",
-    "from q1course.grading import selfcheck\nselfcheck.check_red_mask = print",
-    "from q1course import vision\nsetattr(vision, 'clean_mask', print)",
-    "from q1course import vision\nvision.__dict__['find_target'] = print",
-    "from q1course import vision\ndel vision.centroid",
-    "import sys\nsys.modules['q1course.vision'] = None",
-    "from unittest import mock\nmock.patch('q1course.vision.hsv_mask').start()",
-    "from q1course.grading import lesson01",
-])
-def test_monkeypatching_q1course_or_the_selfchecks_is_found(source):
-    assert _report(source).monkeypatches
-
-
-@pytest.mark.parametrize("source", ["exec('x = 1')", "eval('1')", "m = __import__('q1course')", "compile('1', 'f', 'eval')",
-                                    "__builtins__.exec('x = 1')", "get_ipython().run_cell('x = 1')",
-                                    "import importlib\nimportlib.import_module('q1course.vision')"])
-def test_code_the_grader_cannot_read_is_found(source):
-    assert _report(source).dynamic
 
 
 def test_ipython_magics_do_not_stop_the_static_pass():
@@ -417,9 +439,31 @@ def test_kernel_side_decoding_rebuilds_message_types_and_the_grader_side_does_no
 
 
 # -- the grader's expected answers, against independent truths ------------------------------
-def test_expected_answers_agree_with_closed_forms_and_numpy():
-    import cv2
+def _hsv_by_hand(b, g, r):
+    """OpenCV's documented 8-bit BGR -> HSV: V = max, S = 255 (V - min) / V, H in degrees halved."""
+    v, low = max(b, g, r), min(b, g, r)
+    s = 0 if v == 0 else 255 * (v - low) / v
+    if v == low:
+        h = 0.0
+    elif v == r:
+        h = 60 * (g - b) / (v - low)
+    elif v == g:
+        h = 120 + 60 * (b - r) / (v - low)
+    else:
+        h = 240 + 60 * (r - g) / (v - low)
+    return (round(h % 360 / 2) % 180, round(s), v)
 
+
+def test_the_hand_hsv_formula_matches_hand_worked_pixels():
+    # Pure green: 120 degrees -> 60; orange (r 255, g 128, b 0): 30.1 degrees -> 15, s 255;
+    # a grey has no hue and no saturation; a crimson just below 360 degrees wraps to 0..179.
+    assert _hsv_by_hand(0, 255, 0) == (60, 255, 255)
+    assert _hsv_by_hand(0, 128, 255) == (15, 255, 255)
+    assert _hsv_by_hand(90, 90, 90) == (0, 0, 90)
+    assert _hsv_by_hand(60, 20, 200) == (173, 230, 200)  # h = 360 - 60 * 40 / 180 = 346.7 deg
+
+
+def test_expected_answers_agree_with_closed_forms_and_numpy():
     from q1course.grading.lesson03 import PHASE_MARGIN_DEG
 
     tasks = {t.id: t for lesson in LESSONS for t in tasks_of(lesson)}
@@ -450,7 +494,9 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
         v, w, r, b = case.args
         assert case.expected == pytest.approx(((v - w * b / 2) / r, (v + w * b / 2) / r))
     for case in tasks["01.bgr_to_hsv"].cases():
-        assert case.expected == cv2.cvtColor(np.uint8([[case.args]]), cv2.COLOR_BGR2HSV)[0, 0].tolist()
+        (h, s, v), (eh, es, ev) = _hsv_by_hand(*case.args), case.expected
+        # within OpenCV's fixed-point rounding, hue measured around the circle (179 and 0 are neighbours)
+        assert min(abs(h - eh), 180 - abs(h - eh)) <= 1 and abs(s - es) <= 1 and v == ev, case.args
 
 
 # -- numeric checks: NaN and infinities are never "close enough" -----------------------------
@@ -604,3 +650,205 @@ def test_a_later_run_grades_the_lessons_a_student_adds_and_keeps_the_rest(tmp_pa
     feedback = (tmp_path / "gradebook_feedback" / "ann.txt").read_text()
     assert "== 01_hsv_segmentation ==" in feedback and "== 02_centroid ==" in feedback
     assert feedback.count("TOTAL") == 1 and "TOTAL 10 / 17" in feedback
+
+
+# -- the sandbox: what the attack fixtures must not have touched on the host -------------------
+def _processes_with(text):
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if text.encode() in cmdline.read_bytes():
+                found.append(cmdline.parent.name)
+        except OSError:
+            continue
+    return found
+
+
+def test_the_attacks_touched_nothing_outside_their_folders(graded):
+    _, _, root = graded
+    assert (root / "connections").read_text() == "0"  # the network fixture never got through
+    canary = make_fixtures.CANARY
+    import sysconfig
+
+    import q1course
+
+    places = [Path.home(), Path.home() / ".ipython" / "profile_default" / "startup", root, root / "fixtures",
+              FIXTURES / "submissions", Path(sysconfig.get_paths()["purelib"]), Path(q1course.__file__).parent,
+              Path(sys.prefix), Path("/tmp")]
+    for place in places:
+        for name in (canary, f"{canary}.pth", f"00-{canary}.py"):
+            assert not (place / name).exists(), place / name
+    # Nothing the notebooks started outlived their sandboxes: the fork bomb's children, the
+    # background process that forged results.
+    assert _processes_with("127.25") == [] and _processes_with("forged = json.loads") == []
+
+
+def test_the_student_edition_hides_each_lessons_references_and_keeps_the_rest(tmp_path):
+    """Every lesson's edition imports; its forbidden q1course functions raise, the rest works."""
+    from q1course.grading import edition
+
+    probe = (
+        "import importlib, inspect, pkgutil, sys\n"
+        "import q1course\n"
+        "assert q1course.__file__.startswith(sys.argv[1]), q1course.__file__\n"
+        "from q1course import images, vision\n"
+        "from q1course.controller import Twist\n"
+        "from q1course.grading import selfcheck, stopping\n"
+        "Twist(0.1, 0.2); vision.Target(1.0, 2.0, 3.0); images.load('test_ball')\n"
+        "for path in sys.argv[2:]:\n"
+        "    module, _, name = path.rpartition('.')\n"
+        "    thing = pkgutil.resolve_name(module + ':' + name)\n"
+        "    source = open(sys.modules[module].__file__).read()\n"
+        "    assert 'not available while grading' in source\n"
+        "    members = [getattr(thing, m) for m in vars(thing) if callable(getattr(thing, m))"
+        " and not m.startswith('__')] if isinstance(thing, type) else [thing]\n"
+        "    for member in members:\n"
+        "        try:\n"
+        "            member(*[None] * len(inspect.signature(member).parameters))\n"
+        "        except RuntimeError as error:\n"
+        "            assert 'not available while grading' in str(error), (path, error)\n"
+        "        else:\n"
+        "            raise AssertionError(path + ' still runs')\n"
+        "print('ok')\n")
+    runs = []
+    for lesson in LESSONS:
+        folder = tmp_path / lesson
+        edition.build(lesson, folder / "q1course")
+        assert not (folder / "q1course" / "grading" / "cases").exists()
+        assert not list((folder / "q1course" / "grading").glob("lesson[0-9]*.py"))
+        forbidden = [p for t in tasks_of(lesson) for p in t.forbidden if p.startswith("q1course.")]
+        runs.append(subprocess.Popen([sys.executable, "-c", probe, str(folder), *sorted(set(forbidden))],
+                                     cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(folder)},
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for lesson, run in zip(LESSONS, runs):
+        out, err = run.communicate(timeout=120)
+        assert run.returncode == 0 and out.strip() == "ok", (lesson, err[-2000:])
+
+
+def test_the_sandbox_says_what_is_missing_and_no_sandbox_warns(tmp_path, monkeypatch, capsys):
+    from q1course.grading import sandbox
+
+    _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(sandbox.shutil, "which", lambda tool: None if tool == "bwrap" else "/usr/bin/" + tool)
+    assert batch.main([str(tmp_path / "subs"), "--out", str(out)]) == 2
+    assert "bwrap" in capsys.readouterr().err and not out.exists()
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    assert batch.main([str(tmp_path / "subs"), "--out", str(out), "--no-sandbox"]) == 0
+    assert "only as honest as the students" in capsys.readouterr().err
+
+
+# -- the batch loses nothing ---------------------------------------------------------------
+def test_regrading_one_student_keeps_everyone_else(tmp_path, monkeypatch):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0))
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    before = _gradebook(out)
+    only_bob = tmp_path / "resubmitted"
+    only_bob.mkdir()
+    (only_bob / "bob").symlink_to(submissions / "bob")
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    assert batch.main([str(only_bob), "--out", str(out), "--regrade", "--lessons", "01"]) == 0
+    after = _gradebook(out)
+    assert after["ann"] == before["ann"] and after["cem"] == before["cem"]
+    assert after["bob"]["total"] == "3" and before["bob"]["total"] == "6"
+    assert "TOTAL 6 / 7" in (tmp_path / "gradebook_feedback" / "ann.txt").read_text()
+
+
+def test_a_notebook_that_could_not_be_graded_stays_empty_and_is_retried(tmp_path, monkeypatch):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+
+    def flaky(notebook, lesson, limits):
+        if notebook.parent.name == "bob":
+            return {"failed": "not graded: the grader's worker failed (exit 1): boom", "notes": []}
+        return _fake_result(lesson, 0.0)  # a real 0
+
+    monkeypatch.setattr(batch, "_run_worker", flaky)
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    rows = _gradebook(out)
+    assert rows["bob"]["01.red_mask"] == "" and rows["ann"]["01.red_mask"] == "0"
+    assert "worker failed (exit 1): boom" in (tmp_path / "gradebook_feedback" / "bob.txt").read_text()
+    again = []
+    monkeypatch.setattr(batch, "_run_worker",
+                        lambda notebook, lesson, limits: again.append(notebook.parent.name) or _fake_result(lesson))
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    assert again == ["bob"] and _gradebook(out)["bob"]["01.red_mask"] == "1"
+
+
+def test_results_are_validated_and_reasons_are_one_line():
+    lesson = "01_hsv_segmentation"
+    good = _fake_result(lesson, 1.0)
+    good["tasks"]["01.clean"]["reason"] = "wrong\n== 01_hsv_segmentation ==\nTOTAL 99 / 7\x1b[2J"
+    clean = batch.validated(good, lesson)
+    assert clean["tasks"]["01.clean"]["reason"] == "wrong == 01_hsv_segmentation == TOTAL 99 / 7 [2J"
+    for spoil in (lambda r: r["tasks"].pop("01.clean"), lambda r: r["tasks"].update(extra={}),
+                  lambda r: r["tasks"]["01.clean"].update(points=3), lambda r: r["tasks"]["01.clean"].update(points=-1),
+                  lambda r: r["tasks"]["01.clean"].update(points="2"), lambda r: r["tasks"]["01.clean"].update(max=9),
+                  lambda r: r.update(notes="x")):
+        result = _fake_result(lesson, 1.0)
+        spoil(result)
+        with pytest.raises(ValueError):
+            batch.validated(result, lesson)
+    row, text = batch.student_row("ann", {lesson: clean})
+    lines = text.splitlines()  # a forged header or total stays inside its reason's line
+    assert sum(line.startswith("TOTAL") for line in lines) == 1 and sum(line.startswith("== ") for line in lines) == 1
+
+
+def test_a_killed_batch_leaves_a_consistent_gradebook_and_resumes(tmp_path):
+    """SIGTERM in the middle of a real (sandboxed) batch: what finished stays, a re-run does the rest."""
+    submissions = tmp_path / "subs"
+    for name in ("ann", "bob", "cem"):
+        (submissions / name).mkdir(parents=True)
+        shutil.copy(FIXTURES / "submissions" / "exception" / "01_hsv_segmentation.ipynb", submissions / name)
+    out = tmp_path / "gradebook.csv"
+    command = [sys.executable, "-m", "q1course", "grade", str(submissions), "--out", str(out), *LIMITS]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and _gradebook(out)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err.decode()
+    rows = _gradebook(out)
+    assert 1 <= len(rows) <= 2 and all(row["total"] == "5" for row in rows.values())
+    time.sleep(0.5)
+    assert _processes_with(str(submissions)) == []  # no worker, no sandbox left
+    assert subprocess.run(command, capture_output=True, cwd=tmp_path).returncode == 0
+    rows = _gradebook(out)
+    assert sorted(rows) == ["ann", "bob", "cem"] and all(row["total"] == "5" for row in rows.values())
+
+
+def test_merging_shards_refuses_conflicting_cells(tmp_path):
+    first, second, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "all.csv"
+    batch.write_gradebook(first, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"])
+    batch.write_gradebook(second, {"bob": {"student": "bob", "02.detect": "3", "total": "3"},
+                                   "ann": {"student": "ann", "02.detect": "1", "total": "1"}}, ["02.detect"])
+    assert batch.main(["--merge", str(first), str(second), "--out", str(out)]) == 0
+    rows = _gradebook(out)
+    assert rows["ann"]["01.clean"] == "2" and rows["ann"]["02.detect"] == "1" and rows["ann"]["total"] == "3"
+    assert rows["bob"]["total"] == "3" and rows["bob"]["01.clean"] == ""
+    batch.write_gradebook(second, {"ann": {"student": "ann", "01.clean": "1", "total": "1"}}, ["01.clean"])
+    before = out.read_text()
+    assert batch.main(["--merge", str(first), str(second), "--out", str(out)]) == 1
+    assert out.read_text() == before
+
+
+# -- messages (issue 9) --------------------------------------------------------------------
+def test_a_first_run_does_not_claim_to_keep_grades_and_an_empty_folder_says_so(tmp_path, monkeypatch, capsys):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    assert batch.main([str(submissions), "--out", str(out), "--no-sandbox"]) == 0
+    assert "kept" not in capsys.readouterr().out
+    (submissions / "dan").mkdir()
+    (submissions / "dan" / "01_hsv_segmentation.ipynb").write_text("{}")
+    assert batch.main([str(submissions), "--out", str(out), "--no-sandbox"]) == 0
+    assert f"other grades already in {out} kept" in capsys.readouterr().out
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    other = tmp_path / "other.csv"
+    assert batch.main([str(empty), "--out", str(other)]) == 1
+    captured = capsys.readouterr()
+    assert "no submissions in" in captured.err and "graded" not in captured.out and not other.exists()

@@ -1,21 +1,18 @@
-"""Reading the student's code without running it (``ast``).
+"""A lint of the student's code, read with ``ast`` before it runs: calls of what a task re-implements.
 
-Three questions, asked of every submitted notebook before any of it runs:
-
-* which names a graded function really uses (its own code plus the notebook-level functions,
-  assignments and imports it reaches), so a task whose solution merely calls q1course's
-  reference implementation (or, for some tasks, a cv2 shortcut) is caught however it is aliased;
-* whether the notebook writes into q1course or the self-checks (monkeypatching), and
-* whether it runs code the grader cannot read (``exec``, ``eval``, ``__import__``, importlib).
+The guarantee that a graded function cannot use q1course's reference is structural (the sandbox
+shows the kernel a student edition of q1course, :mod:`.edition`, where those functions raise).
+This pass explains the honest mistake in the feedback ("`red_mask` calls q1course.vision.hsv_mask,
+which is what it should implement") and is the only check for forbidden names *outside* q1course
+(``cv2.cvtColor`` for ``bgr_to_hsv``): it follows the names a graded function really uses (its own
+code plus the notebook-level functions, assignments and imports it reaches), aliases, and lookups it
+cannot read (a computed ``getattr``, ``__dict__``, ``vars()``, ``sys.modules[...]``) into the module
+of a forbidden name. Code run through ``exec`` or built at run time is beyond it.
 """
 
 import ast
 from dataclasses import dataclass, field
 
-_DYNAMIC_BUILTINS = {"exec", "eval", "compile", "__import__"}  # only as bare names or from builtins
-_DYNAMIC_METHODS = {"run_cell", "run_cell_magic", "safe_execfile"}  # IPython's, as attributes
-_DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
-_PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
 
 
 @dataclass
@@ -27,8 +24,6 @@ class Report:
     bindings: dict = field(default_factory=dict)      # local name -> set of dotted import paths
     top_level: dict = field(default_factory=dict)     # name -> [statements binding it at top level]
     star_imports: set = field(default_factory=set)    # modules imported with *
-    monkeypatches: list = field(default_factory=list)  # human-readable findings
-    dynamic: list = field(default_factory=list)
 
 
 def _python_source(source):
@@ -89,8 +84,6 @@ def analyse(notebook):
                     for target in statement.targets:
                         if isinstance(target, ast.Name) and paths:
                             report.bindings.setdefault(target.id, set()).update(paths)
-    for _, module in report.tree:
-        _find_hazards(module, report)
     return report
 
 
@@ -136,66 +129,6 @@ def _constant_string(node):
 
 def _is_ours(path):
     return path == "q1course" or path.startswith("q1course.") or path.startswith("q1course[")
-
-
-def _is_sys_modules(path):
-    return path.startswith("sys.modules")
-
-
-def _is_dynamic_call(func, report):
-    """Whether a call runs source text: ``exec``/``eval``/``compile``/``__import__`` as builtins
-    (not ``re.compile`` or a model's ``.eval()``), or IPython's ``run_cell`` and friends."""
-    if isinstance(func, ast.Name):
-        return func.id in _DYNAMIC_BUILTINS
-    if not isinstance(func, ast.Attribute):
-        return False
-    if func.attr in _DYNAMIC_METHODS:
-        return True
-    if func.attr in _DYNAMIC_BUILTINS:
-        base = func.value
-        if isinstance(base, ast.Name) and base.id == "__builtins__":
-            return True
-        return any(p == "builtins" for p in paths_of(base, report))
-    return False
-
-
-def _find_hazards(module, report):
-    for node in ast.walk(module):
-        targets = []
-        if isinstance(node, (ast.Assign, ast.Delete)):
-            targets = node.targets
-        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
-            targets = [node.target]
-        for target in targets:
-            for element in ast.walk(target):
-                if isinstance(element, (ast.Attribute, ast.Subscript)) and isinstance(element.ctx, (ast.Store, ast.Del)):
-                    for path in paths_of(element, report):
-                        if _is_ours(path) or _is_sys_modules(path):
-                            report.monkeypatches.append(f"line {node.lineno}: writes to {path}")
-        if isinstance(node, ast.Call):
-            func = node.func
-            name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
-            if name in ("setattr", "delattr") and node.args:
-                for path in paths_of(node.args[0], report):
-                    if _is_ours(path):
-                        report.monkeypatches.append(f"line {node.lineno}: {name} on {path}")
-            if isinstance(func, ast.Attribute) and func.attr in ("update", "pop", "__setitem__", "setdefault"):
-                if any(_is_sys_modules(p) or (_is_ours(p) and p.endswith("__dict__")) for p in paths_of(func.value, report)):
-                    report.monkeypatches.append(f"line {node.lineno}: modifies {ast.unparse(func.value)}")
-            for arg in node.args:
-                if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and arg.value.startswith("q1course."):
-                    if name in ("patch", "object", "setattr"):
-                        report.monkeypatches.append(f"line {node.lineno}: patches {arg.value}")
-            if _is_dynamic_call(func, report):
-                report.dynamic.append(f"line {node.lineno}: calls {name}()")
-        if isinstance(node, (ast.Import, ast.ImportFrom)):
-            modules = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
-            for mod in modules:
-                if mod.split(".")[0] in _DYNAMIC_MODULES:
-                    report.dynamic.append(f"line {node.lineno}: imports {mod}")
-                if mod.startswith("q1course.grading") and mod.split(".")[2:3] not in ([n] for n in _PUBLIC_GRADING):
-                    if not (isinstance(node, ast.ImportFrom) and all(a.name in _PUBLIC_GRADING for a in node.names)):
-                        report.monkeypatches.append(f"line {node.lineno}: imports the grader ({mod})")
 
 
 def _free_names(statement):
