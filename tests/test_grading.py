@@ -568,7 +568,7 @@ def test_a_worker_group_already_gone_when_killed_does_not_abort_the_batch(tmp_pa
     monkeypatch.setattr(batch.os, "killpg", gone)
     result = batch._run_worker(tmp_path / "x.ipynb", "01_hsv_segmentation",
                                {"timeout": 1.0, "cell_timeout": 1.0, "call_timeout": 1.0})
-    assert all("time limit of 1 s" in task["reason"] for task in result["tasks"].values())
+    assert "time limit of 1 s" in result["failed"] and "tasks" not in result  # not graded: retried next run
 
 
 def test_the_gradebook_is_readable_by_others_and_keeps_its_mode(tmp_path):
