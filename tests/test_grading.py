@@ -803,7 +803,8 @@ def test_a_killed_batch_leaves_a_consistent_gradebook_and_resumes(tmp_path):
         (submissions / name).mkdir(parents=True)
         shutil.copy(FIXTURES / "submissions" / "exception" / "01_hsv_segmentation.ipynb", submissions / name)
     out = tmp_path / "gradebook.csv"
-    command = [sys.executable, "-m", "q1course", "grade", str(submissions), "--out", str(out), *LIMITS]
+    command = [sys.executable, "-m", "q1course", "grade", str(submissions), "--out", str(out), "--jobs", "2",
+               *LIMITS]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
     deadline = time.monotonic() + 120
     while not (out.exists() and _gradebook(out)) and time.monotonic() < deadline:
