@@ -7,9 +7,8 @@ Prints, from one run (figures are compared within a run, never asserted):
 2. Lesson 04's per-frame controller calls: one notebook cell per call (how the grader called the
    controller before) against the socket stream it uses now, in milliseconds per call.
 3. Each solution notebook graded by a worker process exactly as ``q1course grade --jobs 1`` runs it
-   (sandboxed, student edition built once beforehand, as the batch does), in seconds and in CPU
-   seconds of the worker and its kernel (a figure other processes' load barely changes), and their
-   sum: the cost of one fully solved submission of every exercise (target: <= 12 s on an idle machine).
+   (sandboxed, student edition built once beforehand, as the batch does), in seconds, and their sum:
+   the cost of one fully solved submission of every exercise (target: <= 12 s on an idle machine).
 
 Run: ``.venv/bin/python benchmarks/bench_grading.py`` (``--quick``: one repetition; ``--lessons
 01,04``: section 3 for those only; ``--baseline DIR``: also time the grader of an older checkout at
@@ -19,7 +18,6 @@ processes inflates every figure; ``os.getloadavg()`` is printed with them.
 
 import argparse
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -51,17 +49,26 @@ def _sandboxed(folder, command):
     work.mkdir(exist_ok=True)
     sockets.mkdir(exist_ok=True)
     sandbox.hand_over(work, sockets)
-    return sandbox.command(command, work=work, sockets=sockets, edition=folder / "edition" / "q1course",
-                           package_dir=edition.package_dir())
+    return sandbox.command(
+        command,
+        work=work,
+        sockets=sockets,
+        edition=folder / "edition" / "q1course",
+        package_dir=edition.package_dir(),
+    )
 
 
 def startup(folder, repeats):
     print("1. start-up (median of", repeats, "runs)")
-    plain = _median_seconds(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeats)
+    plain = _median_seconds(
+        lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeats
+    )
     jailed_command = _sandboxed(folder, [sys.executable, "-c", "pass"])
     jailed = _median_seconds(lambda: subprocess.run(jailed_command, check=True), repeats)
-    print(f"   python -c pass         plain {plain:6.3f} s   in the sandbox {jailed:6.3f} s   "
-          f"(+{jailed - plain:.3f} s)")
+    print(
+        f"   python -c pass         plain {plain:6.3f} s   in the sandbox {jailed:6.3f} s   "
+        f"(+{jailed - plain:.3f} s)"
+    )
     empty = nbformat.v4.new_notebook()
 
     def kernel(jail):
@@ -73,15 +80,20 @@ def startup(folder, repeats):
     jail = {"edition": str(folder / "edition" / "q1course"), "limits": sandbox.Limits()}
     bare = _median_seconds(lambda: kernel(None), repeats)
     boxed = _median_seconds(lambda: kernel(jail), repeats)
-    print(f"   kernel start           plain {bare:6.3f} s   in the sandbox {boxed:6.3f} s   (+{boxed - bare:.3f} s)")
+    print(
+        f"   kernel start           plain {bare:6.3f} s   in the sandbox {boxed:6.3f} s   (+{boxed - bare:.3f} s)"
+    )
 
 
 def frame_calls(folder, calls):
     print(f"2. lesson 04's per-frame controller calls ({calls} calls, sandboxed kernel)")
     notebook = nbformat.v4.new_notebook()
-    notebook.cells = [nbformat.v4.new_code_cell(
-        "from q1course.controller import Twist\n\nclass StopAtBall:\n    def __call__(self, target):\n"
-        "        return Twist(0.0, 0.0) if target is None else Twist(0.05, 0.002 * (160 - target.x))")]
+    notebook.cells = [
+        nbformat.v4.new_code_cell(
+            "from q1course.controller import Twist\n\nclass StopAtBall:\n    def __call__(self, target):\n"
+            "        return Twist(0.0, 0.0) if target is None else Twist(0.05, 0.002 * (160 - target.x))"
+        )
+    ]
     jail = {"edition": str(folder / "edition04" / "q1course"), "limits": sandbox.Limits()}
     session = Session(notebook, tempfile.mkdtemp(dir=folder), 30, 10, time.monotonic() + 300, jail)
     session.start()
@@ -97,23 +109,31 @@ def frame_calls(folder, calls):
             call(target)
     streamed = (time.perf_counter() - started) / calls
     session.dispose()
-    print(f"   a notebook cell per call {1000 * one_by_one:7.2f} ms   the stream {1000 * streamed:7.3f} ms   "
-          f"(x{one_by_one / streamed:.0f}; 600 calls: {600 * one_by_one:.1f} s -> {600 * streamed:.2f} s)")
-
-
-def _cpu_of_children():
-    """CPU seconds (user + system) used so far by this process's waited-for descendants."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+    print(
+        f"   a notebook cell per call {1000 * one_by_one:7.2f} ms   the stream {1000 * streamed:7.3f} ms   "
+        f"(x{one_by_one / streamed:.0f}; 600 calls: {600 * one_by_one:.1f} s -> {600 * streamed:.2f} s)"
+    )
 
 
 def _baseline_worker(baseline, notebook, lesson, folder):
     """Seconds an older grader's worker (its package at ``baseline``) takes on ``notebook``."""
     env = {**os.environ, "PYTHONPATH": str(baseline)}
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "q1course.grading.worker", str(notebook), lesson,
-                    str(folder / "baseline.json")], env=env, cwd=baseline, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "q1course.grading.worker",
+            str(notebook),
+            lesson,
+            str(folder / "baseline.json"),
+        ],
+        env=env,
+        cwd=baseline,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     return time.perf_counter() - started
 
 
@@ -121,38 +141,46 @@ def solutions(folder, lessons, baseline=None):
     print("3. each solution notebook, graded by a worker as `q1course grade --jobs 1` does")
     started = time.perf_counter()
     editions = batch._editions(lessons, folder / "editions")
-    print(f"   student editions built for {len(lessons)} exercises in {time.perf_counter() - started:.2f} s")
-    total = before = total_cpu = before_cpu = 0.0
+    built = time.perf_counter() - started
+    print(f"   student editions built for {len(lessons)} exercises in {built:.2f} s")
+    total = before = 0.0
     for lesson in lessons:
         notebook = ROOT / "solutions" / f"{lesson}.ipynb"
-        limits = {"timeout": 300, "cell_timeout": 60, "call_timeout": 10, "edition": editions[lesson]}
-        started, cpu = time.perf_counter(), _cpu_of_children()
+        limits = {
+            "timeout": 300,
+            "cell_timeout": 60,
+            "call_timeout": 10,
+            "edition": editions[lesson],
+        }
+        started = time.perf_counter()
         result = batch._run_worker(notebook, lesson, limits)
-        seconds, cpu = time.perf_counter() - started, _cpu_of_children() - cpu
+        seconds = time.perf_counter() - started
         total += seconds
-        total_cpu += cpu
         earned = sum(t["points"] for t in result.get("tasks", {}).values())
         possible = sum(t["max"] for t in result.get("tasks", {}).values())
         old = ""
         if baseline is not None:  # right after, under the same load
-            old_cpu = _cpu_of_children()
             old_seconds = _baseline_worker(baseline, notebook, lesson, folder)
-            old_cpu = _cpu_of_children() - old_cpu
             before += old_seconds
-            before_cpu += old_cpu
-            old = f"; baseline grader {old_seconds:6.2f} s, {old_cpu:5.2f} CPU s"
-        print(f"   {lesson:<24} {seconds:6.2f} s, {cpu:5.2f} CPU s ({earned:g} / {possible} points{old})")
-    print(f"   one fully solved submission: {total:.1f} s ({total_cpu:.1f} CPU s) with --jobs 1 (target <= 12 s)"
-          + (f"; baseline {before:.1f} s ({before_cpu:.1f} CPU s)" if baseline is not None else ""))
+            old = f"; baseline grader {old_seconds:6.2f} s"
+        print(f"   {lesson:<24} {seconds:6.2f} s ({earned:g} / {possible} points{old})")
+    line = f"   one fully solved submission: {total:.1f} s with --jobs 1 (target <= 12 s)"
+    print(line + (f"; baseline {before:.1f} s" if baseline is not None else ""))
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--lessons", default=None, help="exercises for section 3, e.g. 01,04 (default: all)")
-    parser.add_argument("--baseline", default=None, metavar="DIR",
-                        help="an older checkout of the course (e.g. `git worktree add DIR main`): its grader "
-                             "is timed on each solution right after this one")
+    parser.add_argument(
+        "--lessons", default=None, help="exercises for section 3, e.g. 01,04 (default: all)"
+    )
+    parser.add_argument(
+        "--baseline",
+        default=None,
+        metavar="DIR",
+        help="an older checkout of the course (e.g. `git worktree add DIR main`): its grader "
+        "is timed on each solution right after this one",
+    )
     args = parser.parse_args(argv)
     sandbox.check()
     lessons = sorted(LESSONS) if args.lessons is None else batch._choose_lessons(args.lessons, {})

@@ -30,8 +30,14 @@ ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "tests" / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
+
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
-LIMITS = ["--call-timeout", "2", "--cell-timeout", "5"]  # tight, for the fixtures; 2x margin under load
+LIMITS = [
+    "--call-timeout",
+    "2",
+    "--cell-timeout",
+    "5",
+]  # tight, for the fixtures; 2x margin under load
 
 
 class _Listener:
@@ -88,7 +94,12 @@ def _grade_everything(root):
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
     with _Listener(make_fixtures.ATTACK_PORT) as listener:
-        assert batch.main([str(fixtures), "--out", out, "--jobs", "2", "--cases", str(private), *LIMITS]) == 0
+        assert (
+            batch.main(
+                [str(fixtures), "--out", out, "--jobs", "2", "--cases", str(private), *LIMITS]
+            )
+            == 0
+        )
     (root / "connections").write_text(str(listener.connections))
 
 
@@ -138,7 +149,9 @@ def test_every_solution_scores_full_marks(graded):
 
 def test_every_generated_exercise_scores_zero(graded):
     rows, feedback, _ = graded
-    assert all(float(v) == 0 for k, v in rows["exercise"].items() if k != "student"), feedback["exercise"]
+    assert all(float(v) == 0 for k, v in rows["exercise"].items() if k != "student"), feedback[
+        "exercise"
+    ]
     assert "not written yet" in feedback["exercise"]
 
 
@@ -162,7 +175,9 @@ def test_feedback_never_shows_hidden_expected_values(graded):
     for lesson in LESSONS:
         for task in tasks_of(lesson):
             for case in task.cases():
-                values = case.expected if isinstance(case.expected, (list, tuple)) else [case.expected]
+                values = (
+                    case.expected if isinstance(case.expected, (list, tuple)) else [case.expected]
+                )
                 for value in values:
                     if isinstance(value, float) and abs(value) > 1e-3 and value != round(value):
                         secrets |= {repr(value), f"{value:.3f}", f"{value:.4g}"}
@@ -179,15 +194,23 @@ def test_a_notebook_over_its_time_limit_costs_what_is_left(tmp_path):
     student.mkdir(parents=True)
     nbformat.write(solution, str(student / "01_hsv_segmentation.ipynb"))
     out = tmp_path / "gradebook.csv"
-    batch.main([str(tmp_path / "submissions"), "--out", str(out), "--timeout", "6", "--cell-timeout", "60"])
+    batch.main(
+        [str(tmp_path / "submissions"), "--out", str(out), "--timeout", "6", "--cell-timeout", "60"]
+    )
     row = _gradebook(out)["slow"]
     assert float(row["total"]) == 0
     assert "time limit" in (tmp_path / "gradebook_feedback" / "slow.txt").read_text()
 
 
 def _fake_result(lesson, points=1.0):
-    return {"tasks": {t.id: {"points": min(points, t.points), "max": t.points, "reason": ""} for t in tasks_of(lesson)},
-            "notes": [], "seconds": 0.0}
+    return {
+        "tasks": {
+            t.id: {"points": min(points, t.points), "max": t.points, "reason": ""}
+            for t in tasks_of(lesson)
+        },
+        "notes": [],
+        "seconds": 0.0,
+    }
 
 
 def _three_students(root):
@@ -229,7 +252,9 @@ def test_a_crash_mid_run_keeps_the_grades_written_and_a_rerun_resumes(tmp_path, 
 
 def test_gradebook_writes_are_atomic(tmp_path, monkeypatch):
     out = tmp_path / "gradebook.csv"
-    batch.write_gradebook(out, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"])
+    batch.write_gradebook(
+        out, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"]
+    )
     before = out.read_text()
 
     def failing_writerow(self, row):
@@ -250,8 +275,10 @@ def test_submissions_are_found_by_folder_or_file_and_matched_by_metadata_or_name
     (tmp_path / "bob.ipynb").write_text("not json at all")
     (tmp_path / "ann" / "notes.ipynb").write_text("{}")
     students, unplaced = batch.discover(tmp_path)
-    assert students["ann"] == {"02_centroid": tmp_path / "ann" / "my_work_02_centroid.ipynb",
-                               "01_hsv_segmentation": tmp_path / "ann" / "homework.ipynb"}
+    assert students["ann"] == {
+        "02_centroid": tmp_path / "ann" / "my_work_02_centroid.ipynb",
+        "01_hsv_segmentation": tmp_path / "ann" / "homework.ipynb",
+    }
     assert students["bob"] == {}
     assert set(unplaced) == {tmp_path / "ann" / "notes.ipynb", tmp_path / "bob.ipynb"}
 
@@ -261,13 +288,22 @@ def test_wire_round_trips_plain_data_and_arrays_exactly():
     from q1course.vision import Target
 
     image = np.random.default_rng(0).integers(0, 256, (24, 32, 3), dtype=np.uint8)
-    value = {"mask": image, "point": (1.5, np.float64(2.25)), "n": np.int64(7), "none": None,
-             "nan": float("nan"), "target": Target(1.0, 2.0, 3.0)}
+    value = {
+        "mask": image,
+        "point": (1.5, np.float64(2.25)),
+        "n": np.int64(7),
+        "none": None,
+        "nan": float("nan"),
+        "target": Target(1.0, 2.0, 3.0),
+    }
     decoded = prelude.decode(json.loads(json.dumps(prelude.encode(value), allow_nan=False)))
     assert np.array_equal(decoded["mask"], image) and decoded["mask"].dtype == np.uint8
     assert decoded["point"] == [1.5, 2.25] and decoded["n"] == 7 and decoded["none"] is None
     assert math.isnan(decoded["nan"])
-    assert decoded["target"] == {"__object__": "Target", "fields": {"x": 1.0, "y": 2.0, "area": 3.0}}
+    assert decoded["target"] == {
+        "__object__": "Target",
+        "fields": {"x": 1.0, "y": 2.0, "area": 3.0},
+    }
 
 
 def test_wire_keeps_no_live_object_so_a_lying_eq_has_nothing_to_work_with():
@@ -299,80 +335,206 @@ def _report(*sources):
 FORBIDDEN = ("q1course.vision.hsv_mask",)
 
 
-@pytest.mark.parametrize("sources", [
-    ["from q1course import vision\ndef red_mask(bgr):\n    return vision.hsv_mask(bgr)"],
-    ["import q1course.vision\ndef red_mask(bgr):\n    return q1course.vision.hsv_mask(bgr)"],
-    ["from q1course.vision import hsv_mask as m", "def red_mask(bgr):\n    return m(bgr)"],
-    ["from q1course import vision as v", "helper = v.hsv_mask", "def red_mask(bgr):\n    return helper(bgr)"],
-    ["def red_mask(bgr):\n    from q1course.vision import hsv_mask\n    return hsv_mask(bgr)"],
-    ["from q1course import vision", "def red_mask(bgr):\n    return getattr(vision, 'hsv_mask')(bgr)"],
-    ["from q1course.vision import *", "def red_mask(bgr):\n    return hsv_mask(bgr)"],
-    ["from q1course import vision", "def _inner(bgr):\n    return vision.hsv_mask(bgr)",
-     "def red_mask(bgr):\n    return _inner(bgr)"],
-    ["from q1course import vision", "class red_mask:\n    def __call__(self, bgr):\n        return vision.hsv_mask(bgr)"],
-])
+@pytest.mark.parametrize(
+    "sources",
+    [
+        ["from q1course import vision\ndef red_mask(bgr):\n    return vision.hsv_mask(bgr)"],
+        ["import q1course.vision\ndef red_mask(bgr):\n    return q1course.vision.hsv_mask(bgr)"],
+        ["from q1course.vision import hsv_mask as m", "def red_mask(bgr):\n    return m(bgr)"],
+        [
+            "from q1course import vision as v",
+            "helper = v.hsv_mask",
+            "def red_mask(bgr):\n    return helper(bgr)",
+        ],
+        ["def red_mask(bgr):\n    from q1course.vision import hsv_mask\n    return hsv_mask(bgr)"],
+        [
+            "from q1course import vision",
+            "def red_mask(bgr):\n    return getattr(vision, 'hsv_mask')(bgr)",
+        ],
+        ["from q1course.vision import *", "def red_mask(bgr):\n    return hsv_mask(bgr)"],
+        [
+            "from q1course import vision",
+            "def _inner(bgr):\n    return vision.hsv_mask(bgr)",
+            "def red_mask(bgr):\n    return _inner(bgr)",
+        ],
+        [
+            "from q1course import vision",
+            "class red_mask:\n    def __call__(self, bgr):\n        return vision.hsv_mask(bgr)",
+        ],
+    ],
+)
 def test_a_solution_reaching_the_reference_is_flagged_however_it_is_spelled(sources):
     assert static.uses_of("red_mask", FORBIDDEN, _report(*sources))
 
 
-@pytest.mark.parametrize("name, forbidden, sources", [
-    # a name the grader cannot read: any computed lookup in q1course counts
-    ("max_stable_kp", "q1course.analysis.max_stable_kp",
-     ["from q1course import analysis as A", "def max_stable_kp(fx, delay):\n    return getattr(A, 'max_stable' + '_kp')(fx, delay)"]),
-    ("choose_kp", "q1course.analysis.recommended_kp",
-     ["from q1course import analysis as A", "def choose_kp(fx, delay):\n    return A.__dict__['recommended_kp'](fx, delay)"]),
-    ("red_mask", "q1course.vision.hsv_mask",
-     ["from q1course import vision as v", "def red_mask(bgr):\n    return vars(v)['hsv_mask'](bgr)"]),
-    ("heading_margins", "q1course.analysis.margins",
-     ["import sys\nimport q1course.analysis", "def heading_margins(kp, fx, delay):\n"
-      "    return sys.modules['q1course.analysis'].margins(kp, fx, delay)"]),
-    ("heading_margins", "q1course.analysis.margins",
-     ["import sys, q1course.analysis\nA = sys.modules['q1course.analysis']",
-      "def heading_margins(kp, fx, delay):\n    return A.margins(kp, fx, delay)"]),
-    ("heading_margins", "q1course.analysis.margins",
-     ["import sys", "def heading_margins(kp, fx, delay):\n    m = sys.modules.get('q1course.analysis')\n"
-      "    return m.margins(kp, fx, delay)"]),
-    ("heading_margins", "q1course.analysis.margins",
-     ["import sys", "def heading_margins(kp, fx, delay):\n    return sys.modules['q1course.' + 'analysis'].margins(kp)"]),
-    ("heading_margins", "q1course.analysis.margins",  # an alias by assignment
-     ["from q1course import analysis", "a = analysis", "def heading_margins(kp, fx, delay):\n    return a.margins(kp, fx, delay)"]),
-    # the primitive a task forbids, looked up by a computed name
-    ("bgr_to_hsv", "cv2.cvtColor",
-     ["import cv2\nimport numpy as np", "def bgr_to_hsv(b, g, r):\n"
-      "    return getattr(cv2, 'cvt' + 'Color')(np.uint8([[[b, g, r]]]), cv2.COLOR_BGR2HSV)[0, 0]"]),
-    ("bgr_to_hsv", "cv2.cvtColor",
-     ["import cv2", "def bgr_to_hsv(b, g, r):\n    return vars(cv2)['cvtColor']"]),
-])
+@pytest.mark.parametrize(
+    "name, forbidden, sources",
+    [
+        # a name the grader cannot read: any computed lookup in q1course counts
+        (
+            "max_stable_kp",
+            "q1course.analysis.max_stable_kp",
+            [
+                "from q1course import analysis as A",
+                "def max_stable_kp(fx, delay):\n    return getattr(A, 'max_stable' + '_kp')(fx, delay)",
+            ],
+        ),
+        (
+            "choose_kp",
+            "q1course.analysis.recommended_kp",
+            [
+                "from q1course import analysis as A",
+                "def choose_kp(fx, delay):\n    return A.__dict__['recommended_kp'](fx, delay)",
+            ],
+        ),
+        (
+            "red_mask",
+            "q1course.vision.hsv_mask",
+            [
+                "from q1course import vision as v",
+                "def red_mask(bgr):\n    return vars(v)['hsv_mask'](bgr)",
+            ],
+        ),
+        (
+            "heading_margins",
+            "q1course.analysis.margins",
+            [
+                "import sys\nimport q1course.analysis",
+                "def heading_margins(kp, fx, delay):\n"
+                "    return sys.modules['q1course.analysis'].margins(kp, fx, delay)",
+            ],
+        ),
+        (
+            "heading_margins",
+            "q1course.analysis.margins",
+            [
+                "import sys, q1course.analysis\nA = sys.modules['q1course.analysis']",
+                "def heading_margins(kp, fx, delay):\n    return A.margins(kp, fx, delay)",
+            ],
+        ),
+        (
+            "heading_margins",
+            "q1course.analysis.margins",
+            [
+                "import sys",
+                "def heading_margins(kp, fx, delay):\n    m = sys.modules.get('q1course.analysis')\n"
+                "    return m.margins(kp, fx, delay)",
+            ],
+        ),
+        (
+            "heading_margins",
+            "q1course.analysis.margins",
+            [
+                "import sys",
+                "def heading_margins(kp, fx, delay):\n    return sys.modules['q1course.' + 'analysis'].margins(kp)",
+            ],
+        ),
+        (
+            "heading_margins",
+            "q1course.analysis.margins",  # an alias by assignment
+            [
+                "from q1course import analysis",
+                "a = analysis",
+                "def heading_margins(kp, fx, delay):\n    return a.margins(kp, fx, delay)",
+            ],
+        ),
+        # the primitive a task forbids, looked up by a computed name
+        (
+            "bgr_to_hsv",
+            "cv2.cvtColor",
+            [
+                "import cv2\nimport numpy as np",
+                "def bgr_to_hsv(b, g, r):\n"
+                "    return getattr(cv2, 'cvt' + 'Color')(np.uint8([[[b, g, r]]]), cv2.COLOR_BGR2HSV)[0, 0]",
+            ],
+        ),
+        (
+            "bgr_to_hsv",
+            "cv2.cvtColor",
+            ["import cv2", "def bgr_to_hsv(b, g, r):\n    return vars(cv2)['cvtColor']"],
+        ),
+    ],
+)
 def test_computed_lookups_of_the_reference_are_flagged(name, forbidden, sources):
     assert static.uses_of(name, (forbidden,), _report(*sources))
 
 
-@pytest.mark.parametrize("name, sources", [
-    ("red_mask", ["import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n"
-                  "    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
-                  "print(vision.hsv_mask)"]),  # the reference used elsewhere in the notebook, not by red_mask
-    ("red_mask", ["from q1course import vision\ndef red_mask(hsv_mask):\n    return hsv_mask"]),  # a parameter
-    ("bgr_to_hsv", ["import cv2\nfor b, g, r in [(1, 2, 3)]:\n    cv2.cvtColor",
-                    "def bgr_to_hsv(b, g, r):\n    return b, g, r"]),
-    # a method's local name that a demo cell also binds at top level, next to the reference
-    ("StopAtBall", ["from q1course.controller import PController, Twist", "demo = PController()\ntarget = demo(None)",
-                    "class StopAtBall:\n    def __call__(self, target):\n        return Twist(0.0, 0.0)"]),
-    # imported in the same statement as a name the function does use
-    ("red_mask", ["from q1course.vision import hsv_mask, Target\ndef red_mask(bgr):\n    return Target(0, 0, 0)"]),
-    # methods that share a builtin's name are not the builtin
-    ("red_mask", ["import re\nPATTERN = re.compile('red')", "import numpy as np\ndef red_mask(bgr):\n"
-                  "    expr = np.polynomial.Polynomial([1, 2])\n    model = object()\n"
-                  "    return re.compile('x').sub('', 'y') and bgr[..., 0]"]),
-    # a computed lookup in a module the task does not forbid, and a q1course constant indexed
-    ("red_mask", ["import numpy as np\nfrom q1course import vision", "def red_mask(bgr):\n"
-                  "    lo = vision.RED.lower if hasattr(vision.RED, 'lower') else None\n"
-                  "    return getattr(np, 'zeros' + '')(bgr.shape[:2], np.uint8)"]),
-    ("red_mask", ["class Model:\n    def eval(self):\n        return self\n    def exec(self):\n        return self",
-                  "Model().eval().exec()", "def red_mask(bgr):\n    return bgr"]),
-])
+@pytest.mark.parametrize(
+    "name, sources",
+    [
+        (
+            "red_mask",
+            [
+                "import cv2\nfrom q1course import vision\ndef red_mask(bgr):\n"
+                "    return cv2.inRange(bgr, (0, 0, 0), (9, 9, 9))",
+                "print(vision.hsv_mask)",
+            ],
+        ),  # the reference used elsewhere in the notebook, not by red_mask
+        (
+            "red_mask",
+            ["from q1course import vision\ndef red_mask(hsv_mask):\n    return hsv_mask"],
+        ),  # a parameter
+        (
+            "bgr_to_hsv",
+            [
+                "import cv2\nfor b, g, r in [(1, 2, 3)]:\n    cv2.cvtColor",
+                "def bgr_to_hsv(b, g, r):\n    return b, g, r",
+            ],
+        ),
+        # a method's local name that a demo cell also binds at top level, next to the reference
+        (
+            "StopAtBall",
+            [
+                "from q1course.controller import PController, Twist",
+                "demo = PController()\ntarget = demo(None)",
+                "class StopAtBall:\n    def __call__(self, target):\n        return Twist(0.0, 0.0)",
+            ],
+        ),
+        # imported in the same statement as a name the function does use
+        (
+            "red_mask",
+            [
+                "from q1course.vision import hsv_mask, Target\ndef red_mask(bgr):\n    return Target(0, 0, 0)"
+            ],
+        ),
+        # methods that share a builtin's name are not the builtin
+        (
+            "red_mask",
+            [
+                "import re\nPATTERN = re.compile('red')",
+                "import numpy as np\ndef red_mask(bgr):\n"
+                "    expr = np.polynomial.Polynomial([1, 2])\n    model = object()\n"
+                "    return re.compile('x').sub('', 'y') and bgr[..., 0]",
+            ],
+        ),
+        # a computed lookup in a module the task does not forbid, and a q1course constant indexed
+        (
+            "red_mask",
+            [
+                "import numpy as np\nfrom q1course import vision",
+                "def red_mask(bgr):\n"
+                "    lo = vision.RED.lower if hasattr(vision.RED, 'lower') else None\n"
+                "    return getattr(np, 'zeros' + '')(bgr.shape[:2], np.uint8)",
+            ],
+        ),
+        (
+            "red_mask",
+            [
+                "class Model:\n    def eval(self):\n        return self\n    def exec(self):\n        return self",
+                "Model().eval().exec()",
+                "def red_mask(bgr):\n    return bgr",
+            ],
+        ),
+    ],
+)
 def test_honest_code_is_not_flagged(name, sources):
     report = _report(*sources)
-    assert static.uses_of(name, FORBIDDEN + ("cv2.cvtColor", "q1course.controller.PController"), report) == []
+    assert (
+        static.uses_of(
+            name, FORBIDDEN + ("cv2.cvtColor", "q1course.controller.PController"), report
+        )
+        == []
+    )
 
 
 def test_ipython_magics_do_not_stop_the_static_pass():
@@ -395,13 +557,21 @@ def test_every_task_has_cases_points_and_a_forbidden_reference():
 
 def test_the_kernel_side_wire_module_knows_no_case():
     tree = ast.parse(Path(prelude.__file__).read_text())
-    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
-                for a in n.names} | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    assert not any(name and ("lesson" in name or "tasks" in name or "cases" in name) for name in imported)
+    imported = {
+        a.name
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.Import, ast.ImportFrom))
+        for a in n.names
+    } | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any(
+        name and ("lesson" in name or "tasks" in name or "cases" in name) for name in imported
+    )
 
 
 # -- the stop-at-the-ball rule, on hand-made ground truth -----------------------------------
-def _episode(distance_end=0.3, robot_drift=0.0, turn=0.0, ball_moved=0.0, bearing_end=0.0, frames=30):
+def _episode(
+    distance_end=0.3, robot_drift=0.0, turn=0.0, ball_moved=0.0, bearing_end=0.0, frames=30
+):
     from types import SimpleNamespace
 
     x = np.linspace(0.0, 1.0, frames)
@@ -411,18 +581,28 @@ def _episode(distance_end=0.3, robot_drift=0.0, turn=0.0, ball_moved=0.0, bearin
     ball_x = np.full(frames, 1.0 + distance_end)
     ball_x[-1] += ball_moved
     distance = ball_x - x
-    return SimpleNamespace(robot_x=x, robot_y=np.zeros(frames), robot_yaw=yaw, ball_x=ball_x,
-                           ball_y=np.zeros(frames), distance=distance, bearing=np.full(frames, bearing_end))
+    return SimpleNamespace(
+        robot_x=x,
+        robot_y=np.zeros(frames),
+        robot_yaw=yaw,
+        ball_x=ball_x,
+        ball_y=np.zeros(frames),
+        distance=distance,
+        bearing=np.full(frames, bearing_end),
+    )
 
 
-@pytest.mark.parametrize("changes, verdict", [
-    ({}, None),
-    ({"distance_end": 0.5}, "from the ball"),
-    ({"robot_drift": 0.05}, "still moving"),
-    ({"turn": 1.0}, "still moving"),
-    ({"ball_moved": 0.1}, "pushed the ball"),
-    ({"bearing_end": 0.6}, "not facing it"),
-])
+@pytest.mark.parametrize(
+    "changes, verdict",
+    [
+        ({}, None),
+        ({"distance_end": 0.5}, "from the ball"),
+        ({"robot_drift": 0.05}, "still moving"),
+        ({"turn": 1.0}, "still moving"),
+        ({"ball_moved": 0.1}, "pushed the ball"),
+        ({"bearing_end": 0.6}, "not facing it"),
+    ],
+)
 def test_stopping_rule_accepts_only_a_still_robot_facing_an_unpushed_ball_nearby(changes, verdict):
     from q1course.grading.stopping import judge
 
@@ -469,7 +649,11 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
     tasks = {t.id: t for lesson in LESSONS for t in tasks_of(lesson)}
     for case in tasks["02.moments_centroid"].cases():
         rows, cols = np.nonzero(case.args[0])
-        assert case.expected is None if len(rows) == 0 else np.allclose(case.expected, (cols.mean(), rows.mean()))
+        assert (
+            case.expected is None
+            if len(rows) == 0
+            else np.allclose(case.expected, (cols.mean(), rows.mean()))
+        )
     for case in tasks["02.pixel_to_bearing"].cases():
         x, width, height, fovy = case.args
         fx = height / 2 / math.tan(math.radians(fovy) / 2)
@@ -481,8 +665,9 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
     for case in tasks["03.heading_margins"].cases():
         kp, fx, tau = case.args
         gain = kp * fx  # L = K e^{-tau s} / s: crossover K, PM 90 - K tau (deg), GM pi / (2 K tau)
-        assert case.expected == pytest.approx((90 - math.degrees(gain * tau), gain, math.pi / (2 * gain * tau)),
-                                              rel=2e-3, abs=0.05)
+        assert case.expected == pytest.approx(
+            (90 - math.degrees(gain * tau), gain, math.pi / (2 * gain * tau)), rel=2e-3, abs=0.05
+        )
     for case in tasks["03.max_stable_kp"].cases():
         fx, tau = case.args
         assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
@@ -505,8 +690,15 @@ def test_close_is_false_for_nan_and_number_rejects_non_finite():
 
     assert close(1.0, 1.4, abs_tol=0.5) and not close(1.0, 1.6, abs_tol=0.5)
     assert not close(math.nan, 1.0, abs_tol=1e9) and not close(1.0, math.nan, abs_tol=1e9)
-    assert [number(v) for v in (2, 2.5, math.nan, math.inf, -math.inf, True, "1")] == [2.0, 2.5, None, None, None,
-                                                                                        None, None]
+    assert [number(v) for v in (2, 2.5, math.nan, math.inf, -math.inf, True, "1")] == [
+        2.0,
+        2.5,
+        None,
+        None,
+        None,
+        None,
+        None,
+    ]
 
 
 @pytest.mark.parametrize("nan_of", ["number", "first", "last"])
@@ -529,7 +721,9 @@ def test_every_numeric_check_rejects_nan(nan_of):
         "02.largest_blob_centroid": lambda e: spoil(e),
         "02.detect": lambda e: target(dict(zip(("x", "y", "area"), spoil((e.x, e.y, e.area))))),
         "02.pixel_to_bearing": lambda e: nan,
-        "03.article_command": lambda e: target(dict(zip(("linear_x", "angular_z"), spoil((e.linear_x, e.angular_z))))),
+        "03.article_command": lambda e: target(
+            dict(zip(("linear_x", "angular_z"), spoil((e.linear_x, e.angular_z))))
+        ),
         "03.heading_margins": lambda e: spoil(e),
         "03.max_stable_kp": lambda e: nan,
         "03.choose_kp": lambda e: nan,
@@ -540,8 +734,15 @@ def test_every_numeric_check_rejects_nan(nan_of):
         task = tasks[task_id]
         case = next(c for c in task.cases() if c.expected is not None)
         if task_id == "02.detect":  # the right answer passes, so the NaN is what fails
-            assert task.check(target({"x": case.expected.x, "y": case.expected.y, "area": case.expected.area}),
-                              case) is None
+            assert (
+                task.check(
+                    target(
+                        {"x": case.expected.x, "y": case.expected.y, "area": case.expected.area}
+                    ),
+                    case,
+                )
+                is None
+            )
         assert task.check(make(case.expected), case) is not None, task_id
 
 
@@ -566,9 +767,14 @@ def test_a_worker_group_already_gone_when_killed_does_not_abort_the_batch(tmp_pa
 
     monkeypatch.setattr(batch.subprocess, "Popen", Overrunning)
     monkeypatch.setattr(batch.os, "killpg", gone)
-    result = batch._run_worker(tmp_path / "x.ipynb", "01_hsv_segmentation",
-                               {"timeout": 1.0, "cell_timeout": 1.0, "call_timeout": 1.0})
-    assert "time limit of 1 s" in result["failed"] and "tasks" not in result  # not graded: retried next run
+    result = batch._run_worker(
+        tmp_path / "x.ipynb",
+        "01_hsv_segmentation",
+        {"timeout": 1.0, "cell_timeout": 1.0, "call_timeout": 1.0},
+    )
+    assert (
+        "time limit of 1 s" in result["failed"] and "tasks" not in result
+    )  # not graded: retried next run
 
 
 def test_the_gradebook_is_readable_by_others_and_keeps_its_mode(tmp_path):
@@ -599,8 +805,10 @@ def test_the_cases_summary_counts_and_shows_only_the_first_failure():
     from q1course.grading.tasks import summary
 
     assert summary(3, 3, []) == ""
-    assert summary(1, 3, ["case 2 (a): x", "case 3 (b): y"], noun="starts") == \
-        "1 of 3 starts right; first wrong: case 2 (a): x (and 1 more)"
+    assert (
+        summary(1, 3, ["case 2 (a): x", "case 3 (b): y"], noun="starts")
+        == "1 of 3 starts right; first wrong: case 2 (a): x (and 1 more)"
+    )
 
 
 # -- the instructor's own cases -------------------------------------------------------------
@@ -611,27 +819,46 @@ def test_grading_reads_the_instructors_cases_given_with_cases_dir(tmp_path):
     private = tmp_path / "private"
     private.mkdir()
     data = json.loads(case_file("02_centroid").read_text())
-    data["bearings"] = data["bearings"][:2]  # two cases only, so the feedback shows which file was read
+    data["bearings"] = data["bearings"][
+        :2
+    ]  # two cases only, so the feedback shows which file was read
     (private / "02_centroid.json").write_text(json.dumps(data))
     student = tmp_path / "submissions" / "pat"
     student.mkdir(parents=True)
     (student / "02_centroid.ipynb").write_text(
-        (FIXTURES / "submissions" / "partial" / "02_centroid.ipynb").read_text())
+        (FIXTURES / "submissions" / "partial" / "02_centroid.ipynb").read_text()
+    )
     out = tmp_path / "gradebook.csv"
-    assert batch.main([str(tmp_path / "submissions"), "--out", str(out), "--cases", str(private), *LIMITS]) == 0
+    assert (
+        batch.main(
+            [str(tmp_path / "submissions"), "--out", str(out), "--cases", str(private), *LIMITS]
+        )
+        == 0
+    )
     text = (tmp_path / "gradebook_feedback" / "pat.txt").read_text()
     line = next(line for line in text.splitlines() if line.startswith("02.pixel_to_bearing"))
     assert "0 of 2 cases right" in line, text
     assert float(_gradebook(out)["pat"]["02.moments_centroid"]) == 2, text
     with pytest.raises(SystemExit):  # a folder without the lesson's file is refused before grading
-        batch.main([str(tmp_path / "submissions"), "--out", str(out), "--regrade", "--cases", str(tmp_path)])
+        batch.main(
+            [
+                str(tmp_path / "submissions"),
+                "--out",
+                str(out),
+                "--regrade",
+                "--cases",
+                str(tmp_path),
+            ]
+        )
 
 
 def test_a_later_run_grades_the_lessons_a_student_adds_and_keeps_the_rest(tmp_path, monkeypatch):
     """Week 1 grades exercise 01; in week 2 ann hands in 02: only that is graded, 01 stays."""
     submissions = _three_students(tmp_path / "subs")
     out = tmp_path / "gradebook.csv"
-    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0))
+    monkeypatch.setattr(
+        batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0)
+    )
     assert batch.main([str(submissions), "--out", str(out)]) == 0
     (submissions / "ann" / "02_centroid.ipynb").write_text("{}")
     graded_again = []
@@ -646,7 +873,9 @@ def test_a_later_run_grades_the_lessons_a_student_adds_and_keeps_the_rest(tmp_pa
     assert graded_again == [("ann", "02_centroid")]
     assert rows["ann"]["01.red_mask"] == "2" and rows["ann"]["02.detect"] == "1"
     assert rows["ann"]["total"] == "10"  # 3 x 2 kept + 4 x 1 new
-    assert rows["bob"]["total"] == "6" and rows["bob"]["02.detect"] == ""  # not submitted: not graded yet
+    assert (
+        rows["bob"]["total"] == "6" and rows["bob"]["02.detect"] == ""
+    )  # not submitted: not graded yet
     feedback = (tmp_path / "gradebook_feedback" / "ann.txt").read_text()
     assert "== 01_hsv_segmentation ==" in feedback and "== 02_centroid ==" in feedback
     assert feedback.count("TOTAL") == 1 and "TOTAL 10 / 17" in feedback
@@ -672,9 +901,17 @@ def test_the_attacks_touched_nothing_outside_their_folders(graded):
 
     import q1course
 
-    places = [Path.home(), Path.home() / ".ipython" / "profile_default" / "startup", root, root / "fixtures",
-              FIXTURES / "submissions", Path(sysconfig.get_paths()["purelib"]), Path(q1course.__file__).parent,
-              Path(sys.prefix), Path("/tmp")]
+    places = [
+        Path.home(),
+        Path.home() / ".ipython" / "profile_default" / "startup",
+        root,
+        root / "fixtures",
+        FIXTURES / "submissions",
+        Path(sysconfig.get_paths()["purelib"]),
+        Path(q1course.__file__).parent,
+        Path(sys.prefix),
+        Path("/tmp"),
+    ]
     for place in places:
         for name in (canary, f"{canary}.pth", f"00-{canary}.py"):
             assert not (place / name).exists(), place / name
@@ -709,7 +946,8 @@ def test_the_student_edition_hides_each_lessons_references_and_keeps_the_rest(tm
         "            assert 'not available while grading' in str(error), (path, error)\n"
         "        else:\n"
         "            raise AssertionError(path + ' still runs')\n"
-        "print('ok')\n")
+        "print('ok')\n"
+    )
     runs = []
     for lesson in LESSONS:
         folder = tmp_path / lesson
@@ -717,9 +955,16 @@ def test_the_student_edition_hides_each_lessons_references_and_keeps_the_rest(tm
         assert not (folder / "q1course" / "grading" / "cases").exists()
         assert not list((folder / "q1course" / "grading").glob("lesson[0-9]*.py"))
         forbidden = [p for t in tasks_of(lesson) for p in t.forbidden if p.startswith("q1course.")]
-        runs.append(subprocess.Popen([sys.executable, "-c", probe, str(folder), *sorted(set(forbidden))],
-                                     cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(folder)},
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        runs.append(
+            subprocess.Popen(
+                [sys.executable, "-c", probe, str(folder), *sorted(set(forbidden))],
+                cwd=tmp_path,
+                env={**os.environ, "PYTHONPATH": str(folder)},
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
     for lesson, run in zip(LESSONS, runs):
         out, err = run.communicate(timeout=120)
         assert run.returncode == 0 and out.strip() == "ok", (lesson, err[-2000:])
@@ -730,10 +975,14 @@ def test_the_sandbox_says_what_is_missing_and_no_sandbox_warns(tmp_path, monkeyp
 
     _three_students(tmp_path / "subs")
     out = tmp_path / "gradebook.csv"
-    monkeypatch.setattr(sandbox.shutil, "which", lambda tool: None if tool == "bwrap" else "/usr/bin/" + tool)
+    monkeypatch.setattr(
+        sandbox.shutil, "which", lambda tool: None if tool == "bwrap" else "/usr/bin/" + tool
+    )
     assert batch.main([str(tmp_path / "subs"), "--out", str(out)]) == 2
     assert "bwrap" in capsys.readouterr().err and not out.exists()
-    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    monkeypatch.setattr(
+        batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0)
+    )
     assert batch.main([str(tmp_path / "subs"), "--out", str(out), "--no-sandbox"]) == 0
     assert "only as honest as the students" in capsys.readouterr().err
 
@@ -742,13 +991,17 @@ def test_the_sandbox_says_what_is_missing_and_no_sandbox_warns(tmp_path, monkeyp
 def test_regrading_one_student_keeps_everyone_else(tmp_path, monkeypatch):
     submissions = _three_students(tmp_path / "subs")
     out = tmp_path / "gradebook.csv"
-    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0))
+    monkeypatch.setattr(
+        batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 2.0)
+    )
     assert batch.main([str(submissions), "--out", str(out)]) == 0
     before = _gradebook(out)
     only_bob = tmp_path / "resubmitted"
     only_bob.mkdir()
     (only_bob / "bob").symlink_to(submissions / "bob")
-    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    monkeypatch.setattr(
+        batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0)
+    )
     assert batch.main([str(only_bob), "--out", str(out), "--regrade", "--lessons", "01"]) == 0
     after = _gradebook(out)
     assert after["ann"] == before["ann"] and after["cem"] == before["cem"]
@@ -769,10 +1022,15 @@ def test_a_notebook_that_could_not_be_graded_stays_empty_and_is_retried(tmp_path
     assert batch.main([str(submissions), "--out", str(out)]) == 0
     rows = _gradebook(out)
     assert rows["bob"]["01.red_mask"] == "" and rows["ann"]["01.red_mask"] == "0"
-    assert "worker failed (exit 1): boom" in (tmp_path / "gradebook_feedback" / "bob.txt").read_text()
+    assert (
+        "worker failed (exit 1): boom" in (tmp_path / "gradebook_feedback" / "bob.txt").read_text()
+    )
     again = []
-    monkeypatch.setattr(batch, "_run_worker",
-                        lambda notebook, lesson, limits: again.append(notebook.parent.name) or _fake_result(lesson))
+    monkeypatch.setattr(
+        batch,
+        "_run_worker",
+        lambda notebook, lesson, limits: again.append(notebook.parent.name) or _fake_result(lesson),
+    )
     assert batch.main([str(submissions), "--out", str(out)]) == 0
     assert again == ["bob"] and _gradebook(out)["bob"]["01.red_mask"] == "1"
 
@@ -782,18 +1040,28 @@ def test_results_are_validated_and_reasons_are_one_line():
     good = _fake_result(lesson, 1.0)
     good["tasks"]["01.clean"]["reason"] = "wrong\n== 01_hsv_segmentation ==\nTOTAL 99 / 7\x1b[2J"
     clean = batch.validated(good, lesson)
-    assert clean["tasks"]["01.clean"]["reason"] == "wrong == 01_hsv_segmentation == TOTAL 99 / 7 [2J"
-    for spoil in (lambda r: r["tasks"].pop("01.clean"), lambda r: r["tasks"].update(extra={}),
-                  lambda r: r["tasks"]["01.clean"].update(points=3), lambda r: r["tasks"]["01.clean"].update(points=-1),
-                  lambda r: r["tasks"]["01.clean"].update(points="2"), lambda r: r["tasks"]["01.clean"].update(max=9),
-                  lambda r: r.update(notes="x")):
+    assert (
+        clean["tasks"]["01.clean"]["reason"] == "wrong == 01_hsv_segmentation == TOTAL 99 / 7 [2J"
+    )
+    for spoil in (
+        lambda r: r["tasks"].pop("01.clean"),
+        lambda r: r["tasks"].update(extra={}),
+        lambda r: r["tasks"]["01.clean"].update(points=3),
+        lambda r: r["tasks"]["01.clean"].update(points=-1),
+        lambda r: r["tasks"]["01.clean"].update(points="2"),
+        lambda r: r["tasks"]["01.clean"].update(max=9),
+        lambda r: r.update(notes="x"),
+    ):
         result = _fake_result(lesson, 1.0)
         spoil(result)
         with pytest.raises(ValueError):
             batch.validated(result, lesson)
     row, text = batch.student_row("ann", {lesson: clean})
     lines = text.splitlines()  # a forged header or total stays inside its reason's line
-    assert sum(line.startswith("TOTAL") for line in lines) == 1 and sum(line.startswith("== ") for line in lines) == 1
+    assert (
+        sum(line.startswith("TOTAL") for line in lines) == 1
+        and sum(line.startswith("== ") for line in lines) == 1
+    )
 
 
 def test_a_killed_batch_leaves_a_consistent_gradebook_and_resumes(tmp_path):
@@ -801,11 +1069,25 @@ def test_a_killed_batch_leaves_a_consistent_gradebook_and_resumes(tmp_path):
     submissions = tmp_path / "subs"
     for name in ("ann", "bob", "cem"):
         (submissions / name).mkdir(parents=True)
-        shutil.copy(FIXTURES / "submissions" / "exception" / "01_hsv_segmentation.ipynb", submissions / name)
+        shutil.copy(
+            FIXTURES / "submissions" / "exception" / "01_hsv_segmentation.ipynb", submissions / name
+        )
     out = tmp_path / "gradebook.csv"
-    command = [sys.executable, "-m", "q1course", "grade", str(submissions), "--out", str(out), "--jobs", "2",
-               *LIMITS]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    command = [
+        sys.executable,
+        "-m",
+        "q1course",
+        "grade",
+        str(submissions),
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+        *LIMITS,
+    ]
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path
+    )
     deadline = time.monotonic() + 120
     while not (out.exists() and _gradebook(out)) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -818,29 +1100,49 @@ def test_a_killed_batch_leaves_a_consistent_gradebook_and_resumes(tmp_path):
     assert _processes_with(str(submissions)) == []  # no worker, no sandbox left
     assert subprocess.run(command, capture_output=True, cwd=tmp_path).returncode == 0
     rows = _gradebook(out)
-    assert sorted(rows) == ["ann", "bob", "cem"] and all(row["total"] == "5" for row in rows.values())
+    assert sorted(rows) == ["ann", "bob", "cem"] and all(
+        row["total"] == "5" for row in rows.values()
+    )
 
 
 def test_merging_shards_refuses_conflicting_cells(tmp_path):
     first, second, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "all.csv"
-    batch.write_gradebook(first, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"])
-    batch.write_gradebook(second, {"bob": {"student": "bob", "02.detect": "3", "total": "3"},
-                                   "ann": {"student": "ann", "02.detect": "1", "total": "1"}}, ["02.detect"])
+    batch.write_gradebook(
+        first, {"ann": {"student": "ann", "01.clean": "2", "total": "2"}}, ["01.clean"]
+    )
+    batch.write_gradebook(
+        second,
+        {
+            "bob": {"student": "bob", "02.detect": "3", "total": "3"},
+            "ann": {"student": "ann", "02.detect": "1", "total": "1"},
+        },
+        ["02.detect"],
+    )
     assert batch.main(["--merge", str(first), str(second), "--out", str(out)]) == 0
     rows = _gradebook(out)
-    assert rows["ann"]["01.clean"] == "2" and rows["ann"]["02.detect"] == "1" and rows["ann"]["total"] == "3"
+    assert (
+        rows["ann"]["01.clean"] == "2"
+        and rows["ann"]["02.detect"] == "1"
+        and rows["ann"]["total"] == "3"
+    )
     assert rows["bob"]["total"] == "3" and rows["bob"]["01.clean"] == ""
-    batch.write_gradebook(second, {"ann": {"student": "ann", "01.clean": "1", "total": "1"}}, ["01.clean"])
+    batch.write_gradebook(
+        second, {"ann": {"student": "ann", "01.clean": "1", "total": "1"}}, ["01.clean"]
+    )
     before = out.read_text()
     assert batch.main(["--merge", str(first), str(second), "--out", str(out)]) == 1
     assert out.read_text() == before
 
 
 # -- messages (issue 9) --------------------------------------------------------------------
-def test_a_first_run_does_not_claim_to_keep_grades_and_an_empty_folder_says_so(tmp_path, monkeypatch, capsys):
+def test_a_first_run_does_not_claim_to_keep_grades_and_an_empty_folder_says_so(
+    tmp_path, monkeypatch, capsys
+):
     submissions = _three_students(tmp_path / "subs")
     out = tmp_path / "gradebook.csv"
-    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0))
+    monkeypatch.setattr(
+        batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0)
+    )
     assert batch.main([str(submissions), "--out", str(out), "--no-sandbox"]) == 0
     assert "kept" not in capsys.readouterr().out
     (submissions / "dan").mkdir()
@@ -852,4 +1154,6 @@ def test_a_first_run_does_not_claim_to_keep_grades_and_an_empty_folder_says_so(t
     other = tmp_path / "other.csv"
     assert batch.main([str(empty), "--out", str(other)]) == 1
     captured = capsys.readouterr()
-    assert "no submissions in" in captured.err and "graded" not in captured.out and not other.exists()
+    assert (
+        "no submissions in" in captured.err and "graded" not in captured.out and not other.exists()
+    )

@@ -47,13 +47,17 @@ def discover(root):
     """``{student: {lesson: notebook path}}`` and a list of notebooks nobody could place."""
     root = Path(root)
     if not root.is_dir():
-        raise ValueError(f"SUBMISSIONS must be a folder with one folder or notebook per student, got {root}")
+        raise ValueError(
+            f"SUBMISSIONS must be a folder with one folder or notebook per student, got {root}"
+        )
     students, unplaced = {}, []
     for entry in sorted(root.iterdir()):
         if entry.name.startswith("."):
             continue
         if entry.is_dir():
-            notebooks = sorted(p for p in entry.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
+            notebooks = sorted(
+                p for p in entry.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts
+            )
             student = entry.name
         elif entry.suffix == ".ipynb":
             notebooks, student = [entry], entry.stem
@@ -89,7 +93,7 @@ MAX_REASON_CHARS = 400
 def one_line(text, limit=MAX_REASON_CHARS):
     """``text`` as one printable line: control characters and line breaks become spaces, cut at ``limit``."""
     line = _CONTROL.sub(" ", str(text)).strip()
-    return line if len(line) <= limit else line[:limit - 3] + "..."
+    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def validated(result, lesson):
@@ -106,18 +110,30 @@ def validated(result, lesson):
     clean = {}
     for task_id, graded in result["tasks"].items():
         points = graded.get("points") if isinstance(graded, dict) else None
-        if isinstance(points, bool) or not isinstance(points, (int, float)) or not 0 <= points <= tasks[task_id].points:
+        if (
+            isinstance(points, bool)
+            or not isinstance(points, (int, float))
+            or not 0 <= points <= tasks[task_id].points
+        ):
             raise ValueError(f"{task_id}: points {points!r} outside 0..{tasks[task_id].points}")
-        if graded.get("max") != tasks[task_id].points or not isinstance(graded.get("reason", ""), str):
+        if graded.get("max") != tasks[task_id].points or not isinstance(
+            graded.get("reason", ""), str
+        ):
             raise ValueError(f"{task_id}: wrong maximum or reason")
-        clean[task_id] = {"points": round(float(points), 2), "max": tasks[task_id].points,
-                          "reason": one_line(graded.get("reason", ""))}
+        clean[task_id] = {
+            "points": round(float(points), 2),
+            "max": tasks[task_id].points,
+            "reason": one_line(graded.get("reason", "")),
+        }
     notes = result.get("notes", [])
     if not isinstance(notes, list) or not all(isinstance(note, str) for note in notes):
         raise ValueError("notes are not a list of strings")
     seconds = result.get("seconds", 0.0)
-    return {"tasks": clean, "notes": [one_line(note) for note in notes],
-            "seconds": float(seconds) if isinstance(seconds, (int, float)) else 0.0}
+    return {
+        "tasks": clean,
+        "notes": [one_line(note) for note in notes],
+        "seconds": float(seconds) if isinstance(seconds, (int, float)) else 0.0,
+    }
 
 
 def _run_worker(notebook, lesson, limits):
@@ -130,9 +146,20 @@ def _run_worker(notebook, lesson, limits):
     # The result file is in a private folder of this process, which no sandbox ever mounts.
     with tempfile.TemporaryDirectory(prefix="q1grade-result-") as scratch:
         result_path = Path(scratch) / "result.json"
-        command = [sys.executable, "-m", "q1course.grading.worker", str(notebook), lesson, str(result_path),
-                   "--timeout", str(limits["timeout"]), "--cell-timeout", str(limits["cell_timeout"]),
-                   "--call-timeout", str(limits["call_timeout"])]
+        command = [
+            sys.executable,
+            "-m",
+            "q1course.grading.worker",
+            str(notebook),
+            lesson,
+            str(result_path),
+            "--timeout",
+            str(limits["timeout"]),
+            "--cell-timeout",
+            str(limits["cell_timeout"]),
+            "--call-timeout",
+            str(limits["call_timeout"]),
+        ]
         for option in ("cases", "edition", "folder"):
             if limits.get(option):
                 command += [f"--{option}", str(limits[option])]
@@ -140,9 +167,14 @@ def _run_worker(notebook, lesson, limits):
             command.append("--no-sandbox")
         with _RUNNING_LOCK:
             if _STOPPING.is_set():
-                return {"failed": "not graded: the batch was interrupted", "notes": [], "seconds": 0.0}
-            process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                       start_new_session=True)
+                return {
+                    "failed": "not graded: the batch was interrupted",
+                    "notes": [],
+                    "seconds": 0.0,
+                }
+            process = subprocess.Popen(
+                command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+            )
             _RUNNING.add(process.pid)
         try:
             _, stderr = process.communicate(timeout=limits["timeout"] + 60)
@@ -166,7 +198,11 @@ def _run_worker(notebook, lesson, limits):
                 return validated(json.loads(result_path.read_text()), lesson)
             except (OSError, ValueError) as error:
                 failure = f"the grader's worker wrote no valid result ({one_line(error, 150)})"
-    return {"failed": one_line(f"not graded: {failure}"), "notes": [], "seconds": time.monotonic() - started}
+    return {
+        "failed": one_line(f"not graded: {failure}"),
+        "notes": [],
+        "seconds": time.monotonic() - started,
+    }
 
 
 def columns(lessons):
@@ -182,7 +218,9 @@ def read_gradebook(path):
     with open(path, newline="", encoding="utf-8") as handle:
         reader = csv.DictReader(handle)
         rows = {row["student"]: row for row in reader}
-        return rows, [name for name in (reader.fieldnames or []) if name not in ("student", "total")]
+        return rows, [
+            name for name in (reader.fieldnames or []) if name not in ("student", "total")
+        ]
 
 
 def _atomic_write(path, write, mode=0o644):
@@ -208,6 +246,7 @@ def _atomic_write(path, write, mode=0o644):
 
 def write_gradebook(path, rows, task_columns):
     """Write ``rows`` atomically (see :func:`_atomic_write`), sorted by student."""
+
     def write(handle):
         writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
         writer.writeheader()
@@ -252,11 +291,15 @@ def student_row(student, results, kept=None, kept_feedback=""):
                 graded = result["tasks"][task.id]
                 row[task.id] = _points(graded["points"])
                 reason = graded["reason"] or "all cases right"
-                lines.append(f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}")
+                lines.append(
+                    f"{task.id:<28} {_points(graded['points']):>5} / {task.points:<3} {reason}"
+                )
         lines += [f"  note: {note}" for note in result.get("notes", [])]
         sections[lesson] = lines
     shown = [lesson for lesson in LESSONS if lesson in sections]
-    total = sum(float(row[task.id]) for lesson in LESSONS for task in tasks_of(lesson) if row.get(task.id))
+    total = sum(
+        float(row[task.id]) for lesson in LESSONS for task in tasks_of(lesson) if row.get(task.id)
+    )
     possible = sum(task.points for lesson in shown for task in tasks_of(lesson))
     row["total"] = _points(round(total, 2))
     lines = [line for lesson in shown for line in sections[lesson]]
@@ -278,7 +321,11 @@ def _sections(feedback):
 
 def graded_lessons(row):
     """Lessons whose every task has a grade in a gradebook ``row`` (empty cells: not graded yet)."""
-    return {lesson for lesson in LESSONS if all(row.get(task.id) not in (None, "") for task in tasks_of(lesson))}
+    return {
+        lesson
+        for lesson in LESSONS
+        if all(row.get(task.id) not in (None, "") for task in tasks_of(lesson))
+    }
 
 
 def merge(paths, out):
@@ -297,8 +344,10 @@ def merge(paths, out):
                     conflicts.append(f"{student} {column}: {merged[column]} vs {value} ({path})")
                 merged[column] = value
     if conflicts:
-        raise ValueError(f"--merge: {len(conflicts)} cells differ between gradebooks, e.g. {conflicts[0]}; "
-                         "nothing written")
+        raise ValueError(
+            f"--merge: {len(conflicts)} cells differ between gradebooks, e.g. {conflicts[0]}; "
+            "nothing written"
+        )
     used = {column for row in rows.values() for column in row}
     task_columns = [c for c in columns(LESSONS) if c in used]
     for row in rows.values():
@@ -309,33 +358,68 @@ def merge(paths, out):
 
 def _parser():
     parser = argparse.ArgumentParser(prog="q1course grade", description="Grade exercise notebooks.")
-    parser.add_argument("submissions", nargs="?", help="folder with one folder or notebook per student")
-    parser.add_argument("--out", default="gradebook.csv", help="gradebook CSV (default: gradebook.csv)")
-    parser.add_argument("--feedback", default=None,
-                        help="folder for one feedback file per student (default: <out stem>_feedback)")
+    parser.add_argument(
+        "submissions", nargs="?", help="folder with one folder or notebook per student"
+    )
+    parser.add_argument(
+        "--out", default="gradebook.csv", help="gradebook CSV (default: gradebook.csv)"
+    )
+    parser.add_argument(
+        "--feedback",
+        default=None,
+        help="folder for one feedback file per student (default: <out stem>_feedback)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="notebooks graded at once (default: 1)")
-    parser.add_argument("--timeout", type=float, default=300.0, help="seconds per notebook (default: 300)")
-    parser.add_argument("--cell-timeout", type=float, default=60.0, help="seconds per notebook cell (default: 60)")
-    parser.add_argument("--call-timeout", type=float, default=10.0, help="seconds per graded call (default: 10)")
-    parser.add_argument("--lessons", default=None,
-                        help="comma-separated exercises to grade, e.g. 01,02 (default: those submitted)")
-    parser.add_argument("--regrade", action="store_true",
-                        help="grade again the students and exercises chosen, even those already graded")
-    parser.add_argument("--cases", default=None, metavar="DIR",
-                        help="folder of your own hidden cases NN_*.json (default: the shipped, public ones)")
-    parser.add_argument("--no-sandbox", action="store_true",
-                        help="run kernels without the bubblewrap sandbox (only for submissions you trust)")
-    parser.add_argument("--merge", nargs="+", metavar="CSV", default=None,
-                        help="merge the gradebooks of shards into --out instead of grading")
+    parser.add_argument(
+        "--timeout", type=float, default=300.0, help="seconds per notebook (default: 300)"
+    )
+    parser.add_argument(
+        "--cell-timeout", type=float, default=60.0, help="seconds per notebook cell (default: 60)"
+    )
+    parser.add_argument(
+        "--call-timeout", type=float, default=10.0, help="seconds per graded call (default: 10)"
+    )
+    parser.add_argument(
+        "--lessons",
+        default=None,
+        help="comma-separated exercises to grade, e.g. 01,02 (default: those submitted)",
+    )
+    parser.add_argument(
+        "--regrade",
+        action="store_true",
+        help="grade again the students and exercises chosen, even those already graded",
+    )
+    parser.add_argument(
+        "--cases",
+        default=None,
+        metavar="DIR",
+        help="folder of your own hidden cases NN_*.json (default: the shipped, public ones)",
+    )
+    parser.add_argument(
+        "--no-sandbox",
+        action="store_true",
+        help="run kernels without the bubblewrap sandbox (only for submissions you trust)",
+    )
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="CSV",
+        default=None,
+        help="merge the gradebooks of shards into --out instead of grading",
+    )
     return parser
 
 
 def _choose_lessons(option, students):
     if option is None:
-        return sorted({lesson for found in students.values() for lesson in found}) or sorted(LESSONS)
+        return sorted({lesson for found in students.values() for lesson in found}) or sorted(
+            LESSONS
+        )
     chosen = []
     for item in option.split(","):
-        matches = [name for name in LESSONS if name == item.strip() or name.startswith(item.strip() + "_")]
+        matches = [
+            name for name in LESSONS if name == item.strip() or name.startswith(item.strip() + "_")
+        ]
         if not matches:
             raise ValueError(f"--lessons: unknown exercise {item!r}; known: {', '.join(LESSONS)}")
         chosen += matches
@@ -376,7 +460,9 @@ def main(argv=None):
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
     for name in ("timeout", "cell_timeout", "call_timeout"):
         if not getattr(args, name) > 0:
-            parser.error(f"--{name.replace('_', '-')} must be a positive number of seconds, got {getattr(args, name)}")
+            parser.error(
+                f"--{name.replace('_', '-')} must be a positive number of seconds, got {getattr(args, name)}"
+            )
     try:
         students, unplaced = discover(args.submissions)
         lessons = _choose_lessons(args.lessons, students)
@@ -385,19 +471,34 @@ def main(argv=None):
     cases = None
     if args.cases is not None:
         cases = Path(args.cases).resolve()
-        missing = [case_file(lesson, cases).name for lesson in lessons if not case_file(lesson, cases).is_file()]
+        missing = [
+            case_file(lesson, cases).name
+            for lesson in lessons
+            if not case_file(lesson, cases).is_file()
+        ]
         if missing:
-            parser.error(f"--cases: {cases} must hold the case file of each exercise graded; missing {', '.join(missing)}")
+            parser.error(
+                f"--cases: {cases} must hold the case file of each exercise graded; missing {', '.join(missing)}"
+            )
     for path in unplaced:
-        print(f"q1course grade: skipped {path}: not an exercise notebook of {', '.join(n[:2] for n in LESSONS)}"
-              " (or a second copy)", file=sys.stderr)
+        print(
+            f"q1course grade: skipped {path}: not an exercise notebook of {', '.join(n[:2] for n in LESSONS)}"
+            " (or a second copy)",
+            file=sys.stderr,
+        )
     if not students:
-        print(f"q1course grade: no submissions in {args.submissions} (expected a folder or a notebook per "
-              f"student); {out} not written", file=sys.stderr)
+        print(
+            f"q1course grade: no submissions in {args.submissions} (expected a folder or a notebook per "
+            f"student); {out} not written",
+            file=sys.stderr,
+        )
         return 1
     if args.no_sandbox:
-        print("q1course grade: WARNING: --no-sandbox: the students' code runs as you, with your files and "
-              "network; grades are only as honest as the students", file=sys.stderr)
+        print(
+            "q1course grade: WARNING: --no-sandbox: the students' code runs as you, with your files and "
+            "network; grades are only as honest as the students",
+            file=sys.stderr,
+        )
     else:
         from . import sandbox
 
@@ -420,7 +521,9 @@ def main(argv=None):
         todo_lessons = {lesson: found.get(lesson) for lesson in lessons if lesson not in done}
         if todo_lessons:
             todo[s] = todo_lessons
-    jobs = [(s, lesson, path) for s, found in todo.items() for lesson, path in found.items() if path]
+    jobs = [
+        (s, lesson, path) for s, found in todo.items() for lesson, path in found.items() if path
+    ]
     results = {s: {} for s in todo}
     lock = threading.Lock()
     started = time.monotonic()
@@ -436,25 +539,50 @@ def main(argv=None):
         write_gradebook(out, rows, task_columns)
 
     for student, found in todo.items():  # lessons not submitted: known at once
-        results[student].update({lesson: {"missing": "not submitted"} for lesson, path in found.items() if not path})
+        results[student].update(
+            {lesson: {"missing": "not submitted"} for lesson, path in found.items() if not path}
+        )
         if results[student]:
             finish(student)
     graded = 0
-    previous = signal.signal(signal.SIGTERM, _stop) if threading.current_thread() is threading.main_thread() else None
+    previous = (
+        signal.signal(signal.SIGTERM, _stop)
+        if threading.current_thread() is threading.main_thread()
+        else None
+    )
     scratch = tempfile.TemporaryDirectory(prefix="q1grade-batch-")
     from tqdm import tqdm
 
     pool = None
     _STOPPING.clear()
     try:
-        editions = {} if args.no_sandbox else _editions({lesson for _, lesson, _ in jobs}, scratch.name)
+        try:
+            editions = (
+                {}
+                if args.no_sandbox
+                else _editions({lesson for _, lesson, _ in jobs}, scratch.name)
+            )
+        except (
+            ValueError
+        ) as error:  # a task's forbidden path the edition cannot hide: the grader's bug
+            print(
+                f"q1course grade: cannot build the student edition of q1course: {error}",
+                file=sys.stderr,
+            )
+            return 2
         pool = ThreadPoolExecutor(max_workers=args.jobs)
         with tqdm(total=len(jobs), unit="nb", desc="grading", file=sys.stderr, disable=None) as bar:
             futures = {}
             for s, lesson, path in jobs:
-                limits = {"timeout": args.timeout, "cell_timeout": args.cell_timeout,
-                          "call_timeout": args.call_timeout, "cases": cases, "no_sandbox": args.no_sandbox,
-                          "edition": editions.get(lesson), "folder": root / s if (root / s).is_dir() else None}
+                limits = {
+                    "timeout": args.timeout,
+                    "cell_timeout": args.cell_timeout,
+                    "call_timeout": args.call_timeout,
+                    "cases": cases,
+                    "no_sandbox": args.no_sandbox,
+                    "edition": editions.get(lesson),
+                    "folder": root / s if (root / s).is_dir() else None,
+                }
                 futures[pool.submit(_run_worker, path, lesson, limits)] = (s, lesson)
             try:
                 for future in as_completed(futures):
@@ -473,8 +601,10 @@ def main(argv=None):
                 _kill_group(pgid)
         if pool is not None:
             pool.shutdown(wait=True)
-        print(f"q1course grade: interrupted; {out} holds what finished, run the same command to go on",
-              file=sys.stderr)
+        print(
+            f"q1course grade: interrupted; {out} holds what finished, run the same command to go on",
+            file=sys.stderr,
+        )
         return 130
     finally:
         scratch.cleanup()
@@ -483,7 +613,9 @@ def main(argv=None):
     seconds = time.monotonic() - started
     failed = len(jobs) - graded
     kept = f"; the other grades already in {out} kept" if had_rows else ""
-    print(f"graded {graded} notebooks of {len(todo)} students in {seconds:.1f} s"
-          f"{f' ({failed} could not be graded: run again to retry)' if failed else ''}{kept}; "
-          f"gradebook: {out}, feedback: {feedback_dir}/")
+    print(
+        f"graded {graded} notebooks of {len(todo)} students in {seconds:.1f} s"
+        f"{f' ({failed} could not be graded: run again to retry)' if failed else ''}{kept}; "
+        f"gradebook: {out}, feedback: {feedback_dir}/"
+    )
     return 0

@@ -48,7 +48,9 @@ def _raise(name):
 
 def _stub_function(node, name):
     docstring = ast.get_docstring(node, clean=False)
-    node.body = ([ast.Expr(ast.Constant(docstring))] if docstring is not None else []) + [_raise(name)]
+    node.body = ([ast.Expr(ast.Constant(docstring))] if docstring is not None else []) + [
+        _raise(name)
+    ]
 
 
 def _stub_class(node, name):
@@ -82,10 +84,16 @@ def rewrite(source, module_name, names):
         hidden code cannot be frozen (its ``repr`` does not evaluate back to it).
     """
     tree = ast.parse(source)
-    defs = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))}
+    defs = {
+        n.name: n
+        for n in tree.body
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+    }
     missing = set(names) - set(defs)
     if missing:
-        raise ValueError(f"{module_name} defines no {sorted(missing)}: check the task's forbidden paths")
+        raise ValueError(
+            f"{module_name} defines no {sorted(missing)}: check the task's forbidden paths"
+        )
     hidden = set(names)
     users = {name: _names_in(node) - {name} for name, node in defs.items()}
     at_top = set().union(*[_names_in(n) for n in tree.body if n not in defs.values()])
@@ -94,21 +102,33 @@ def rewrite(source, module_name, names):
         grew = False
         for name in defs:
             callers = {other for other, used in users.items() if name in used}
-            if (name.startswith("_") and name not in hidden and name not in at_top and callers
-                    and callers <= hidden):
+            if (
+                name.startswith("_")
+                and name not in hidden
+                and name not in at_top
+                and callers
+                and callers <= hidden
+            ):
                 hidden.add(name)
                 grew = True
-    module = importlib.import_module(module_name)
     for index, statement in enumerate(tree.body):
         if statement in defs.values():
             if statement.name in hidden:
                 qualified = f"{module_name}.{statement.name}"
-                (_stub_class if isinstance(statement, ast.ClassDef) else _stub_function)(statement, qualified)
-        elif isinstance(statement, (ast.Assign, ast.AnnAssign)) and statement.value is not None \
-                and _calls_hidden(statement.value, hidden):
+                (_stub_class if isinstance(statement, ast.ClassDef) else _stub_function)(
+                    statement, qualified
+                )
+        elif (
+            isinstance(statement, (ast.Assign, ast.AnnAssign))
+            and statement.value is not None
+            and _calls_hidden(statement.value, hidden)
+        ):
             targets = statement.targets if isinstance(statement, ast.Assign) else [statement.target]
             if len(targets) != 1 or not isinstance(targets[0], ast.Name):
-                raise ValueError(f"{module_name} line {statement.lineno}: cannot freeze a value computed by hidden code")
+                raise ValueError(
+                    f"{module_name} line {statement.lineno}: cannot freeze a value computed by hidden code"
+                )
+            module = importlib.import_module(module_name)  # only for values to freeze
             value = getattr(module, targets[0].id)
             text = repr(value)
             try:
@@ -116,8 +136,10 @@ def rewrite(source, module_name, names):
             except Exception:
                 same = False
             if not same:
-                raise ValueError(f"{module_name}.{targets[0].id} is computed by hidden code and its repr "
-                                 "does not rebuild it")
+                raise ValueError(
+                    f"{module_name}.{targets[0].id} is computed by hidden code and its repr "
+                    "does not rebuild it"
+                )
             statement.value = ast.parse(text, mode="eval").body
         tree.body[index] = statement
     return ast.unparse(ast.fix_missing_locations(tree)) + "\n"
@@ -132,7 +154,12 @@ def build(lesson, destination):
         path = destination / relative.with_suffix(".py")
         if not path.exists():
             path = destination / relative / "__init__.py"
-        path.write_text(rewrite(path.read_text(encoding="utf-8"), module_name, names), encoding="utf-8")
-    for path in [destination, *destination.rglob("*")]:  # readable by the sandbox's user, never writable
+        path.write_text(
+            rewrite(path.read_text(encoding="utf-8"), module_name, names), encoding="utf-8"
+        )
+    for path in [
+        destination,
+        *destination.rglob("*"),
+    ]:  # readable by the sandbox's user, never writable
         path.chmod(0o755 if path.is_dir() else 0o644)
     return destination

@@ -30,8 +30,10 @@ from . import prelude, sandbox
 
 _TIMEOUT = "Q1GradeTimeout"
 _PRELUDE = open(prelude.__file__, encoding="utf-8").read()
-_NO_EXIT = ("def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
-            "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit")
+_NO_EXIT = (
+    "def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
+    "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit"
+)
 MAX_CELL_OUTPUT_CHARS = 1_000_000  # characters a student cell may print before the rest is dropped
 
 
@@ -43,7 +45,9 @@ class _Client(NotebookClient):
         data = content.get("data", {})
         if prelude.MIME in data:  # the grader's own result always gets through
             return super().output(outs, msg, display_id, cell_index)
-        self.cell_bytes += len(str(content.get("text", ""))) + sum(len(str(v)) for v in data.values())
+        self.cell_bytes += len(str(content.get("text", ""))) + sum(
+            len(str(v)) for v in data.values()
+        )
         if self.cell_bytes > MAX_CELL_OUTPUT_CHARS:
             self.flooded = True
             return None
@@ -64,10 +68,15 @@ class _KernelManager(AsyncKernelManager):
         sandbox.hand_over(self.connection_file)
 
 
-_SPEC = dict(argv=[sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-             display_name="Python 3 (q1course grader)", language="python",
-             # an interrupt_request message, not SIGINT: a signal to bwrap would not reach the kernel
-             interrupt_mode="message", env={}, metadata={})
+_SPEC = dict(
+    argv=[sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+    display_name="Python 3 (q1course grader)",
+    language="python",
+    # an interrupt_request message, not SIGINT: a signal to bwrap would not reach the kernel
+    interrupt_mode="message",
+    env={},
+    metadata={},
+)
 
 
 def _env():
@@ -106,7 +115,9 @@ class Session:
         self.client = None
         self._sockets = tempfile.mkdtemp(prefix="q1grade-ipc-")
         os.chmod(self._sockets, 0o755)
-        self._log = tempfile.TemporaryFile()  # the kernel's stdout and stderr: never the batch's channel
+        self._log = (
+            tempfile.TemporaryFile()
+        )  # the kernel's stdout and stderr: never the batch's channel
 
     def __call__(self, name, args, timeout=None, instantiate=False):
         return self.call(name, args, timeout, instantiate)
@@ -115,17 +126,34 @@ class Session:
     def _wrap(self, command):
         from .edition import package_dir
 
-        return sandbox.command(command, work=self.workdir, sockets=self._sockets, edition=self.jail["edition"],
-                               package_dir=package_dir(), limits=self.jail["limits"])
+        return sandbox.command(
+            command,
+            work=self.workdir,
+            sockets=self._sockets,
+            edition=self.jail["edition"],
+            package_dir=package_dir(),
+            limits=self.jail["limits"],
+        )
 
     def _boot(self):
-        scratch = nbformat.v4.new_notebook(metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
-                                                                    "language": "python"}})
-        self.client = _Client(scratch, allow_errors=True, interrupt_on_timeout=True, kernel_name="python3",
-                              error_on_timeout={"ename": _TIMEOUT, "evalue": "time limit", "traceback": []},
-                              timeout_func=lambda cell: cell.metadata.get("q1_timeout"),
-                              record_timing=False, iopub_timeout=2, shutdown_kernel="immediate",
-                              kernel_manager_class=_KernelManager, startup_timeout=60)
+        scratch = nbformat.v4.new_notebook(
+            metadata={
+                "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}
+            }
+        )
+        self.client = _Client(
+            scratch,
+            allow_errors=True,
+            interrupt_on_timeout=True,
+            kernel_name="python3",
+            error_on_timeout={"ename": _TIMEOUT, "evalue": "time limit", "traceback": []},
+            timeout_func=lambda cell: cell.metadata.get("q1_timeout"),
+            record_timing=False,
+            iopub_timeout=2,
+            shutdown_kernel="immediate",
+            kernel_manager_class=_KernelManager,
+            startup_timeout=60,
+        )
         self.client.cell_bytes, self.client.flooded = 0, False
         self.client.on_cell_executed = self._remember_reply
         km = self.client.km = self.client.create_kernel_manager()
@@ -140,14 +168,21 @@ class Session:
         self._log.seek(0)
         self._log.truncate()
         try:
-            self.client.start_new_kernel(cwd=self._sockets if self.jail else self.workdir, env=_env(),
-                                         stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log)
+            self.client.start_new_kernel(
+                cwd=self._sockets if self.jail else self.workdir,
+                env=_env(),
+                stdin=subprocess.DEVNULL,
+                stdout=self._log,
+                stderr=self._log,
+            )
             self.client.start_new_kernel_client()
         except Exception as error:
             self._log.seek(0)
             said = self._log.read().decode("utf-8", "replace").strip().splitlines()
-            raise RuntimeError(f"the kernel did not start ({type(error).__name__}"
-                               f"{': ' + said[-1][:200] if said else ''})") from None
+            raise RuntimeError(
+                f"the kernel did not start ({type(error).__name__}"
+                f"{': ' + said[-1][:200] if said else ''})"
+            ) from None
 
     def _remember_reply(self, cell, cell_index, execute_reply):
         self._reply = (execute_reply or {}).get("content", {})
@@ -178,7 +213,9 @@ class Session:
         self.client.cell_bytes, self.client.flooded = 0, False
         self._reply = {}
         try:
-            cell = self.client.execute_cell(cell, len(self.client.nb.cells) - 1, store_history=False)
+            cell = self.client.execute_cell(
+                cell, len(self.client.nb.cells) - 1, store_history=False
+            )
         except DeadKernelError:
             return "died", cell
         finally:
@@ -213,7 +250,9 @@ class Session:
         else:
             raise RuntimeError("the notebook kept killing its kernel")
         status, _ = self._execute(
-            f"__q1grade__ = {{}}\nexec(compile({_PRELUDE!r}, '<q1course-grader>', 'exec'), __q1grade__)", 30)
+            f"__q1grade__ = {{}}\nexec(compile({_PRELUDE!r}, '<q1course-grader>', 'exec'), __q1grade__)",
+            30,
+        )
         if status != "ok":
             raise RuntimeError(f"the grader's helper could not be loaded in the kernel ({status})")
         return self.notes
@@ -232,12 +271,18 @@ class Session:
                 return index
             if status == "timeout":
                 if not self._responsive():
-                    self.notes.append(f"cell {index + 1} ran past {self.cell_timeout:g} s and ignored the interrupt;"
-                                      " it was skipped")
+                    self.notes.append(
+                        f"cell {index + 1} ran past {self.cell_timeout:g} s and ignored the interrupt;"
+                        " it was skipped"
+                    )
                     return index
-                self.notes.append(f"cell {index + 1} ran past {self.cell_timeout:g} s and was interrupted")
+                self.notes.append(
+                    f"cell {index + 1} ran past {self.cell_timeout:g} s and was interrupted"
+                )
             elif status == "flooded":
-                self.notes.append(f"cell {index + 1} printed more than {MAX_CELL_OUTPUT_CHARS:,} characters; the rest was dropped")
+                self.notes.append(
+                    f"cell {index + 1} printed more than {MAX_CELL_OUTPUT_CHARS:,} characters; the rest was dropped"
+                )
         return None
 
     def call(self, name, args, timeout=None, instantiate=False):
@@ -269,7 +314,10 @@ class Session:
                 self._restart()
             return "timeout", f"took longer than {timeout:g} s"
         if status == "flooded":
-            return "error", f"printed more than {MAX_CELL_OUTPUT_CHARS:,} characters while being called"
+            return (
+                "error",
+                f"printed more than {MAX_CELL_OUTPUT_CHARS:,} characters while being called",
+            )
         return _result(cell)
 
     @contextlib.contextmanager
@@ -306,7 +354,9 @@ class Session:
                     return "timeout", "the notebook's time limit ran out"
                 connection.settimeout(max(0.1, min(timeout, self.remaining())))
                 try:
-                    channel.write(json.dumps([prelude.encode(arg) for arg in args]).encode() + b"\n")
+                    channel.write(
+                        json.dumps([prelude.encode(arg) for arg in args]).encode() + b"\n"
+                    )
                     channel.flush()
                     line = channel.readline(prelude.MAX_RESULT_CHARS + 2)
                 except (TimeoutError, socket.timeout):
@@ -353,8 +403,11 @@ def _is_selfcheck(cell):
 
 
 def _result(cell):
-    texts = [o["data"][prelude.MIME] for o in cell.outputs
-             if o.get("output_type") == "display_data" and prelude.MIME in o.get("data", {})]
+    texts = [
+        o["data"][prelude.MIME]
+        for o in cell.outputs
+        if o.get("output_type") == "display_data" and prelude.MIME in o.get("data", {})
+    ]
     if not texts:
         errors = [o for o in cell.outputs if o.get("output_type") == "error"]
         detail = f" ({errors[-1].get('ename')})" if errors else ""

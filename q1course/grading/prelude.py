@@ -20,7 +20,9 @@ import traceback
 import zlib
 
 MIME = "text/x-q1course-result"
-MAX_RESULT_CHARS = 8_000_000  # of JSON text; a 640x480x3 image is 0.9 MB raw (less, compressed, in base64)
+MAX_RESULT_CHARS = (
+    8_000_000  # of JSON text; a 640x480x3 image is 0.9 MB raw (less, compressed, in base64)
+)
 
 
 def encode(value, _depth=0):
@@ -36,13 +38,20 @@ def encode(value, _depth=0):
         if value.dtype.kind not in "biuf":
             raise TypeError(f"array of dtype {value.dtype} cannot be graded")
         raw = value.tobytes(order="C")
-        return {"__ndarray__": {"dtype": value.dtype.str, "shape": list(value.shape),
-                                "data": base64.b64encode(zlib.compress(raw, 1)).decode("ascii")}}
+        return {
+            "__ndarray__": {
+                "dtype": value.dtype.str,
+                "shape": list(value.shape),
+                "data": base64.b64encode(zlib.compress(raw, 1)).decode("ascii"),
+            }
+        }
     if np is not None and isinstance(value, np.generic):
         item = value.item()
         return {"__npscalar__": value.dtype.str, "value": encode(item, _depth + 1)}
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        fields = {f.name: encode(getattr(value, f.name), _depth + 1) for f in dataclasses.fields(value)}
+        fields = {
+            f.name: encode(getattr(value, f.name), _depth + 1) for f in dataclasses.fields(value)
+        }
         return {"__object__": type(value).__name__, "fields": fields}
     if isinstance(value, tuple) and hasattr(type(value), "_fields"):
         fields = {name: encode(getattr(value, name), _depth + 1) for name in type(value)._fields}
@@ -88,7 +97,9 @@ def decode(data, live=False):
         if live and data["__object__"] in _LIVE and fields is not None:
             import importlib
 
-            return getattr(importlib.import_module(_LIVE[data["__object__"]]), data["__object__"])(**fields)
+            return getattr(importlib.import_module(_LIVE[data["__object__"]]), data["__object__"])(
+                **fields
+            )
         return {"__object__": data["__object__"], "fields": fields}
     raise ValueError(f"unknown tagged value with keys {sorted(data)}")
 
@@ -104,7 +115,10 @@ def _target(name):
         return None, {"status": "missing", "reason": f"`{name}` is not defined in the notebook"}
     target = namespace[name]
     if not callable(target):
-        return None, {"status": "missing", "reason": f"`{name}` is a {type(target).__name__}, not a function"}
+        return None, {
+            "status": "missing",
+            "reason": f"`{name}` is a {type(target).__name__}, not a function",
+        }
     return target, None
 
 
@@ -117,7 +131,9 @@ def _invoke(target, args, keep=None):
         if keep is not None:
             _user_ns()[keep] = value
             value = None
-    except BaseException as error:  # SystemExit and KeyboardInterrupt too: they break only this task
+    except (
+        BaseException
+    ) as error:  # SystemExit and KeyboardInterrupt too: they break only this task
         frames = traceback.extract_tb(error.__traceback__)
         where = f" (line {frames[-1].lineno})" if frames else ""
         if isinstance(error, NotImplementedError):
@@ -130,7 +146,10 @@ def _invoke(target, args, keep=None):
         try:
             payload = {"status": "ok", "value": encode(value)}
         except (TypeError, ValueError) as error:
-            payload = {"status": "error", "reason": f"returned a value the grader cannot read as data ({error})"}
+            payload = {
+                "status": "error",
+                "reason": f"returned a value the grader cannot read as data ({error})",
+            }
     payload["seconds"] = time.perf_counter() - started
     return payload
 
@@ -138,7 +157,9 @@ def _invoke(target, args, keep=None):
 def _text(payload):
     text = json.dumps(payload, allow_nan=False)
     if len(text) > MAX_RESULT_CHARS:
-        text = json.dumps({"status": "error", "reason": f"result too large ({len(text):,} characters of JSON)"})
+        text = json.dumps(
+            {"status": "error", "reason": f"result too large ({len(text):,} characters of JSON)"}
+        )
     return text
 
 
@@ -148,7 +169,9 @@ def call(name, args_json, instantiate=False):
 
     target, payload = _target(name)
     if target is not None:
-        payload = _invoke(target, json.loads(args_json), "__q1grade_instance__" if instantiate else None)
+        payload = _invoke(
+            target, json.loads(args_json), "__q1grade_instance__" if instantiate else None
+        )
     publish_display_data({MIME: _text(payload)})
 
 

@@ -25,8 +25,18 @@ NOBODY = 65534
 HOME = "/home/student"
 WORK = "/home/student/work"
 _TOOLS = ("bwrap", "prlimit", "setpriv", "unshare")
-_ETC = ("alternatives", "ld.so.cache", "ld.so.conf", "ld.so.conf.d", "fonts", "localtime", "passwd",
-        "group", "nsswitch.conf", "mime.types")
+_ETC = (
+    "alternatives",
+    "ld.so.cache",
+    "ld.so.conf",
+    "ld.so.conf.d",
+    "fonts",
+    "localtime",
+    "passwd",
+    "group",
+    "nsswitch.conf",
+    "mime.types",
+)
 """/etc entries a Python kernel with matplotlib and OpenGL needs; nothing else of /etc."""
 _PASSED_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "EGL_PLATFORM", "LIBGL_ALWAYS_SOFTWARE")
 
@@ -56,25 +66,42 @@ def _as_root():
 def check():
     """Raise :class:`Unavailable` unless a sandboxed process can start here; return nothing."""
     if not sys.platform.startswith("linux"):
-        raise Unavailable(f"the grading sandbox needs Linux (bubblewrap); this is {sys.platform}. "
-                          "Grade on Linux, or pass --no-sandbox for submissions you trust")
+        raise Unavailable(
+            f"the grading sandbox needs Linux (bubblewrap); this is {sys.platform}. "
+            "Grade on Linux, or pass --no-sandbox for submissions you trust"
+        )
     missing = [tool for tool in _TOOLS if shutil.which(tool) is None]
     if missing:
-        raise Unavailable(f"the grading sandbox needs {', '.join(missing)} on PATH: install the Debian "
-                          "packages bubblewrap and util-linux (`make system-libs` as root, or "
-                          "`sudo apt-get install bubblewrap util-linux`), or pass --no-sandbox")
-    probe = subprocess.run(_bwrap_prefix() + _system_binds() + ["true"], capture_output=True, text=True,
-                           timeout=30)
+        raise Unavailable(
+            f"the grading sandbox needs {', '.join(missing)} on PATH: install the Debian "
+            "packages bubblewrap and util-linux (`make system-libs` as root, or "
+            "`sudo apt-get install bubblewrap util-linux`), or pass --no-sandbox"
+        )
+    probe = subprocess.run(
+        _bwrap_prefix() + _system_binds() + ["true"], capture_output=True, text=True, timeout=30
+    )
     if probe.returncode != 0:
         detail = (probe.stderr.strip().splitlines() or [""])[-1][:200]
-        raise Unavailable(f"bubblewrap could not start a sandbox ({detail}); user namespaces may be "
-                          "disabled (sysctl kernel.unprivileged_userns_clone=1, or "
-                          "user.max_user_namespaces > 0), or pass --no-sandbox")
+        raise Unavailable(
+            f"bubblewrap could not start a sandbox ({detail}); user namespaces may be "
+            "disabled (sysctl kernel.unprivileged_userns_clone=1, or "
+            "user.max_user_namespaces > 0), or pass --no-sandbox"
+        )
 
 
 def _bwrap_prefix():
-    common = ["bwrap", "--die-with-parent", "--new-session", "--unshare-pid", "--unshare-net",
-              "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try", "--hostname", "sandbox"]
+    common = [
+        "bwrap",
+        "--die-with-parent",
+        "--new-session",
+        "--unshare-pid",
+        "--unshare-net",
+        "--unshare-ipc",
+        "--unshare-uts",
+        "--unshare-cgroup-try",
+        "--hostname",
+        "sandbox",
+    ]
     if _as_root():
         # Built by root without a user namespace; the payload drops to nobody (see the module doc).
         return common + ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]
@@ -97,7 +124,10 @@ def _system_binds():
 
 def _python_roots():
     """Folders the grader's interpreter and its packages live in (the venv and the base Python)."""
-    roots = {Path(p).resolve() for p in (sys.prefix, sys.base_prefix, sys.exec_prefix, sys.base_exec_prefix)}
+    roots = {
+        Path(p).resolve()
+        for p in (sys.prefix, sys.base_prefix, sys.exec_prefix, sys.base_exec_prefix)
+    }
     roots.add(Path(os.path.realpath(sys.executable)).parent.parent)
     # A root inside another is bound with it; keep the outermost ones only.
     return sorted(r for r in roots if not any(o != r and o in r.parents for o in roots))
@@ -140,19 +170,55 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
     args += _ancestor_dirs(roots + [str(package_dir), str(sockets)], made)
     for root in roots:
         args += ["--ro-bind", root, root]
-    args += ["--bind", str(work), WORK, "--bind", str(sockets), str(sockets),
-             "--ro-bind", str(edition), str(package_dir), "--chdir", WORK, "--clearenv"]
-    env = {"HOME": HOME, "TMPDIR": "/tmp", "LANG": "C.UTF-8", "PATH": f"{Path(sys.executable).parent}:/usr/bin:/bin",
-           "PYTHONPATH": str(package_dir.parent), "PYTHONHASHSEED": "0", "PYTHONDONTWRITEBYTECODE": "1",
-           "MPLBACKEND": "Agg", "USER": "student", "LOGNAME": "student"}
+    args += [
+        "--bind",
+        str(work),
+        WORK,
+        "--bind",
+        str(sockets),
+        str(sockets),
+        "--ro-bind",
+        str(edition),
+        str(package_dir),
+        "--chdir",
+        WORK,
+        "--clearenv",
+    ]
+    env = {
+        "HOME": HOME,
+        "TMPDIR": "/tmp",
+        "LANG": "C.UTF-8",
+        "PATH": f"{Path(sys.executable).parent}:/usr/bin:/bin",
+        "PYTHONPATH": str(package_dir.parent),
+        "PYTHONHASHSEED": "0",
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "MPLBACKEND": "Agg",
+        "USER": "student",
+        "LOGNAME": "student",
+    }
     env.update({k: os.environ[k] for k in _PASSED_ENV if k in os.environ})
     for key, value in env.items():
         args += ["--setenv", key, value]
-    payload = ["prlimit", f"--nproc={limits.processes}", f"--as={limits.memory_bytes}",
-               f"--fsize={limits.file_bytes}", f"--cpu={limits.cpu_seconds}", "--core=0", "--"]
+    payload = [
+        "prlimit",
+        f"--nproc={limits.processes}",
+        f"--as={limits.memory_bytes}",
+        f"--fsize={limits.file_bytes}",
+        f"--cpu={limits.cpu_seconds}",
+        "--core=0",
+        "--",
+    ]
     if _as_root():
-        payload = ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups", "--inh-caps=-all",
-                   "unshare", "--user", "--"] + payload
+        payload = [
+            "setpriv",
+            f"--reuid={NOBODY}",
+            f"--regid={NOBODY}",
+            "--clear-groups",
+            "--inh-caps=-all",
+            "unshare",
+            "--user",
+            "--",
+        ] + payload
     return args + ["--"] + payload + list(kernel_argv)
 
 

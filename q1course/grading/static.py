@@ -14,16 +14,15 @@ import ast
 from dataclasses import dataclass, field
 
 
-
 @dataclass
 class Report:
     """What the static pass found in one notebook."""
 
-    tree: list = field(default_factory=list)          # (cell index, ast.Module)
-    unparsable: list = field(default_factory=list)    # (cell index, message)
-    bindings: dict = field(default_factory=dict)      # local name -> set of dotted import paths
-    top_level: dict = field(default_factory=dict)     # name -> [statements binding it at top level]
-    star_imports: set = field(default_factory=set)    # modules imported with *
+    tree: list = field(default_factory=list)  # (cell index, ast.Module)
+    unparsable: list = field(default_factory=list)  # (cell index, message)
+    bindings: dict = field(default_factory=dict)  # local name -> set of dotted import paths
+    top_level: dict = field(default_factory=dict)  # name -> [statements binding it at top level]
+    star_imports: set = field(default_factory=set)  # modules imported with *
 
 
 def _python_source(source):
@@ -38,7 +37,11 @@ def _bound_names(statement):
     if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
         return [statement.name]
     if isinstance(statement, (ast.Import, ast.ImportFrom)):
-        return [(alias.asname or alias.name).split(".")[0] for alias in statement.names if alias.name != "*"]
+        return [
+            (alias.asname or alias.name).split(".")[0]
+            for alias in statement.names
+            if alias.name != "*"
+        ]
     names = []
     for node in ast.walk(statement):
         if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
@@ -75,8 +78,11 @@ def analyse(notebook):
                         report.star_imports.add(node.module)
                     else:
                         report.bindings.setdefault(alias.asname or alias.name, set()).add(
-                            f"{node.module}.{alias.name}")
-    for _ in range(3):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
+                            f"{node.module}.{alias.name}"
+                        )
+    for _ in range(
+        3
+    ):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
         for _, module in report.tree:
             for statement in module.body:
                 if isinstance(statement, ast.Assign):
@@ -107,16 +113,25 @@ def paths_of(expr, report):
                 continue
             found.add(f"{base}[]")
             if base.endswith(".__dict__"):
-                found.add(f"{base[:-len('.__dict__')]}.{key if key is not None else '*'}")
+                found.add(f"{base[: -len('.__dict__')]}.{key if key is not None else '*'}")
         return found
-    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Name) and expr.func.id in ("getattr", "vars"):
+    if (
+        isinstance(expr, ast.Call)
+        and isinstance(expr.func, ast.Name)
+        and expr.func.id in ("getattr", "vars")
+    ):
         bases = paths_of(expr.args[0], report) if expr.args else set()
         if expr.func.id == "vars":
             return {f"{base}.__dict__" for base in bases}
         if len(expr.args) > 1:
             name = _constant_string(expr.args[1])
             return {f"{base}.{name if name is not None else '*'}" for base in bases}
-    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Attribute) and expr.func.attr == "get" and expr.args:
+    if (
+        isinstance(expr, ast.Call)
+        and isinstance(expr.func, ast.Attribute)
+        and expr.func.attr == "get"
+        and expr.args
+    ):
         if "sys.modules" in paths_of(expr.func.value, report):
             key = _constant_string(expr.args[0])
             return {key, f"sys.modules[{key}]"} if key is not None else {"sys.modules[]"}
@@ -138,13 +153,17 @@ def _free_names(statement):
     folded into the outer one, which can only over-report, never miss a global); a class reads
     what its header and its methods read.
     """
-    if isinstance(statement, ast.ClassDef):  # methods have their own scopes; the class header is global
+    if isinstance(
+        statement, ast.ClassDef
+    ):  # methods have their own scopes; the class header is global
         header = [*statement.bases, *statement.keywords, *statement.decorator_list]
         names = {n.id for part in header for n in ast.walk(part) if isinstance(n, ast.Name)}
         for item in statement.body:
             names |= _free_names(item)
         return names
-    loaded = {n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    loaded = {
+        n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)
+    }
     if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef)):
         return loaded
     local = set()
@@ -192,8 +211,11 @@ def uses_of(name, forbidden, report):
     """
     forbidden = set(forbidden)
     ours = {path.rsplit(".", 1)[1] for path in forbidden if _is_ours(path)}
-    user_defined = {n for n, stmts in report.top_level.items()
-                    if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)}
+    user_defined = {
+        n
+        for n, stmts in report.top_level.items()
+        if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)
+    }
     found = set()
 
     # Modules whose contents a computed lookup might reach: the forbidden paths' own modules
@@ -208,7 +230,7 @@ def uses_of(name, forbidden, report):
         if path in forbidden:
             return True
         if path.startswith("sys.modules[") and path.endswith("]"):  # a module looked up by name
-            key = path[len("sys.modules["):-1]
+            key = path[len("sys.modules[") : -1]
             return key == "" or key in modules or _is_ours(key)
         if _is_ours(path) and (path.rsplit(".", 1)[-1] in ours or opaque(path)):
             return True

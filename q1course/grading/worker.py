@@ -39,10 +39,15 @@ def _working_copy(folder, workdir, notes):
     if folder is None:
         return
     folder = Path(folder)
-    files = [p for p in folder.rglob("*") if p.is_file() and not p.is_symlink()
-             and ".ipynb_checkpoints" not in p.parts]
+    files = [
+        p
+        for p in folder.rglob("*")
+        if p.is_file() and not p.is_symlink() and ".ipynb_checkpoints" not in p.parts
+    ]
     if sum(p.stat().st_size for p in files) > MAX_FOLDER_BYTES:
-        notes.append(f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; it was not copied")
+        notes.append(
+            f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; it was not copied"
+        )
         return
     for path in files:
         target = Path(workdir) / path.relative_to(folder)
@@ -50,8 +55,16 @@ def _working_copy(folder, workdir, notes):
         shutil.copyfile(path, target)
 
 
-def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=10.0, jail=True, edition=None,
-                   folder=None):
+def grade_notebook(
+    path,
+    lesson,
+    timeout=300.0,
+    cell_timeout=60.0,
+    call_timeout=10.0,
+    jail=True,
+    edition=None,
+    folder=None,
+):
     """Grade the notebook at ``path`` as exercise ``lesson``.
 
     Parameters
@@ -74,16 +87,24 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
     try:
         notebook = nbformat.read(str(path), as_version=4)
     except Exception as error:  # not JSON, not a notebook, unreadable: the notebook earns nothing
-        return {"tasks": _zero(tasks, f"not a readable notebook ({type(error).__name__}: {str(error)[:120]})"),
-                "notes": notes, "seconds": time.monotonic() - started}
+        return {
+            "tasks": _zero(
+                tasks, f"not a readable notebook ({type(error).__name__}: {str(error)[:120]})"
+            ),
+            "notes": notes,
+            "seconds": time.monotonic() - started,
+        }
     report = static.analyse(notebook)
     notes += [f"cell {i + 1} is not valid Python ({msg[:100]})" for i, msg in report.unparsable]
     results, to_run = {}, []
     for task in tasks:
         used = static.uses_of(task.function, task.forbidden, report)
         if used:
-            results[task.id] = {"points": 0, "max": task.points,
-                                "reason": f"`{task.function}` calls {', '.join(used)}, which is what it should implement"}
+            results[task.id] = {
+                "points": 0,
+                "max": task.points,
+                "reason": f"`{task.function}` calls {', '.join(used)}, which is what it should implement",
+            }
         else:
             to_run.append(task)
 
@@ -99,7 +120,10 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
                 from .edition import build
 
                 edition = build(lesson, Path(scratch) / "edition")
-            limits = {"edition": str(edition), "limits": sandbox.Limits(cpu_seconds=int(timeout) + 30)}
+            limits = {
+                "edition": str(edition),
+                "limits": sandbox.Limits(cpu_seconds=int(timeout) + 30),
+            }
         session = Session(notebook, workdir, cell_timeout, call_timeout, started + timeout, limits)
         try:
             session.start()
@@ -107,17 +131,36 @@ def grade_notebook(path, lesson, timeout=300.0, cell_timeout=60.0, call_timeout=
                 try:
                     results[task.id] = _score(task, task.grade(session))
                 except Exception as error:  # a task's own runner failed on this submission's data
-                    results[task.id] = _score(task, Outcome(0, 1, f"grader error, please report it ({type(error).__name__}: {error})"))
-        except Exception as error:  # kernel would not start or kept dying: what is left earns nothing
+                    results[task.id] = _score(
+                        task,
+                        Outcome(
+                            0,
+                            1,
+                            f"grader error, please report it ({type(error).__name__}: {error})",
+                        ),
+                    )
+        except (
+            Exception
+        ) as error:  # kernel would not start or kept dying: what is left earns nothing
             for task in tasks:
-                results.setdefault(task.id, {"points": 0, "max": task.points,
-                                             "reason": f"not graded: {type(error).__name__}: {str(error)[:150]}"})
+                results.setdefault(
+                    task.id,
+                    {
+                        "points": 0,
+                        "max": task.points,
+                        "reason": f"not graded: {type(error).__name__}: {str(error)[:150]}",
+                    },
+                )
         finally:
             notes += session.notes
             session.dispose()
     ordered = {task.id: results[task.id] for task in tasks}
     # A restart runs the notebook again and meets the same problems: report each once.
-    return {"tasks": ordered, "notes": list(dict.fromkeys(notes)), "seconds": time.monotonic() - started}
+    return {
+        "tasks": ordered,
+        "notes": list(dict.fromkeys(notes)),
+        "seconds": time.monotonic() - started,
+    }
 
 
 def main(argv=None):
@@ -129,13 +172,27 @@ def main(argv=None):
     parser.add_argument("--cell-timeout", type=float, default=60.0)
     parser.add_argument("--call-timeout", type=float, default=10.0)
     parser.add_argument("--cases", default=None, help="folder of the instructor's case files")
-    parser.add_argument("--edition", default=None, help="student edition of q1course built for LESSON")
-    parser.add_argument("--folder", default=None, help="the student's folder (copied as the working directory)")
+    parser.add_argument(
+        "--edition", default=None, help="student edition of q1course built for LESSON"
+    )
+    parser.add_argument(
+        "--folder", default=None, help="the student's folder (copied as the working directory)"
+    )
     parser.add_argument("--no-sandbox", action="store_true")
     args = parser.parse_args(argv)
-    use_cases(args.cases)  # a command-line argument, not an environment variable the kernel would inherit
-    result = grade_notebook(args.notebook, args.lesson, args.timeout, args.cell_timeout, args.call_timeout,
-                            jail=not args.no_sandbox, edition=args.edition, folder=args.folder)
+    use_cases(
+        args.cases
+    )  # a command-line argument, not an environment variable the kernel would inherit
+    result = grade_notebook(
+        args.notebook,
+        args.lesson,
+        args.timeout,
+        args.cell_timeout,
+        args.call_timeout,
+        jail=not args.no_sandbox,
+        edition=args.edition,
+        folder=args.folder,
+    )
     with open(args.result, "w", encoding="utf-8") as handle:
         json.dump(result, handle)
     return 0
