@@ -81,7 +81,8 @@ def startup(folder, repeats):
     bare = _median_seconds(lambda: kernel(None), repeats)
     boxed = _median_seconds(lambda: kernel(jail), repeats)
     print(
-        f"   kernel start           plain {bare:6.3f} s   in the sandbox {boxed:6.3f} s   (+{boxed - bare:.3f} s)"
+        f"   kernel start           plain {bare:6.3f} s   in the sandbox {boxed:6.3f} s   "
+        f"(+{boxed - bare:.3f} s)"
     )
 
 
@@ -90,8 +91,10 @@ def frame_calls(folder, calls):
     notebook = nbformat.v4.new_notebook()
     notebook.cells = [
         nbformat.v4.new_code_cell(
-            "from q1course.controller import Twist\n\nclass StopAtBall:\n    def __call__(self, target):\n"
-            "        return Twist(0.0, 0.0) if target is None else Twist(0.05, 0.002 * (160 - target.x))"
+            "from q1course.controller import Twist\n\nclass StopAtBall:\n"
+            "    def __call__(self, target):\n        if target is None:\n"
+            "            return Twist(0.0, 0.0)\n"
+            "        return Twist(0.05, 0.002 * (160 - target.x))"
         )
     ]
     jail = {"edition": str(folder / "edition04" / "q1course"), "limits": sandbox.Limits()}
@@ -110,8 +113,9 @@ def frame_calls(folder, calls):
     streamed = (time.perf_counter() - started) / calls
     session.dispose()
     print(
-        f"   a notebook cell per call {1000 * one_by_one:7.2f} ms   the stream {1000 * streamed:7.3f} ms   "
-        f"(x{one_by_one / streamed:.0f}; 600 calls: {600 * one_by_one:.1f} s -> {600 * streamed:.2f} s)"
+        f"   a notebook cell per call {1000 * one_by_one:7.2f} ms   "
+        f"the stream {1000 * streamed:7.3f} ms   (x{one_by_one / streamed:.0f}; "
+        f"600 calls: {600 * one_by_one:.1f} s -> {600 * streamed:.2f} s)"
     )
 
 

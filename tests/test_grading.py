@@ -32,12 +32,8 @@ sys.path.insert(0, str(FIXTURES))
 import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
 
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
-LIMITS = [
-    "--call-timeout",
-    "2",
-    "--cell-timeout",
-    "5",
-]  # tight, for the fixtures; 2x margin under load
+# Tight, for the fixtures (their loops and hangs wait this long), with a margin for a loaded machine.
+LIMITS = ["--call-timeout", "3", "--cell-timeout", "8"]
 
 
 class _Listener:

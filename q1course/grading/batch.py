@@ -91,13 +91,14 @@ MAX_REASON_CHARS = 400
 
 
 def one_line(text, limit=MAX_REASON_CHARS):
-    """``text`` as one printable line: control characters and line breaks become spaces, cut at ``limit``."""
+    """``text`` as one printable line: control characters and line breaks become spaces, cut at
+    ``limit`` characters."""
     line = _CONTROL.sub(" ", str(text)).strip()
     return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def validated(result, lesson):
-    """The worker's ``result`` checked against ``lesson``'s tasks, reasons made one line; else raise ValueError.
+    """The worker's ``result`` checked against ``lesson``'s tasks, its reasons made one line.
 
     Every task of the lesson, no other, each with ``0 <= points <= max`` (a number) and the
     task's own ``max``; notes a list of strings.
@@ -265,7 +266,7 @@ def _filled(row, lesson):
 
 
 def student_row(student, results, kept=None, kept_feedback=""):
-    """A gradebook row and a feedback text for one student, from this run's ``results`` and the last.
+    """A gradebook row and a feedback text for one student, from this run's ``results`` and before.
 
     ``results`` maps each lesson handled now to a worker's result, ``{"failed": reason}`` (not
     graded: empty cells) or ``{"missing": reason}`` (not submitted: empty cells, unless an
@@ -329,7 +330,7 @@ def graded_lessons(row):
 
 
 def merge(paths, out):
-    """Merge gradebooks of shards into ``out``; raise ValueError on a cell two of them fill differently."""
+    """Merge the gradebooks of shards into ``out``; ValueError if two fill a cell differently."""
     rows, conflicts = {}, []
     for path in paths:
         if not Path(path).is_file():
@@ -442,7 +443,7 @@ def _editions(lessons, folder):
 
 
 def main(argv=None):
-    """``q1course grade SUBMISSIONS --out gradebook.csv [--jobs N] [--timeout S] ...``; exit code."""
+    """``q1course grade SUBMISSIONS --out gradebook.csv [--jobs N] ...``; the exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -461,7 +462,8 @@ def main(argv=None):
     for name in ("timeout", "cell_timeout", "call_timeout"):
         if not getattr(args, name) > 0:
             parser.error(
-                f"--{name.replace('_', '-')} must be a positive number of seconds, got {getattr(args, name)}"
+                f"--{name.replace('_', '-')} must be a positive number of seconds, "
+                f"got {getattr(args, name)}"
             )
     try:
         students, unplaced = discover(args.submissions)
@@ -478,24 +480,28 @@ def main(argv=None):
         ]
         if missing:
             parser.error(
-                f"--cases: {cases} must hold the case file of each exercise graded; missing {', '.join(missing)}"
+                f"--cases: {cases} must hold the case file of each exercise graded; "
+                f"missing {', '.join(missing)}"
             )
     for path in unplaced:
         print(
-            f"q1course grade: skipped {path}: not an exercise notebook of {', '.join(n[:2] for n in LESSONS)}"
+            f"q1course grade: skipped {path}: not an exercise notebook of "
+            f"{', '.join(n[:2] for n in LESSONS)}"
             " (or a second copy)",
             file=sys.stderr,
         )
     if not students:
         print(
-            f"q1course grade: no submissions in {args.submissions} (expected a folder or a notebook per "
+            f"q1course grade: no submissions in {args.submissions} (expected a folder or a "
+            "notebook per "
             f"student); {out} not written",
             file=sys.stderr,
         )
         return 1
     if args.no_sandbox:
         print(
-            "q1course grade: WARNING: --no-sandbox: the students' code runs as you, with your files and "
+            "q1course grade: WARNING: --no-sandbox: the students' code runs as you, with your "
+            "files and "
             "network; grades are only as honest as the students",
             file=sys.stderr,
         )
@@ -602,7 +608,8 @@ def main(argv=None):
         if pool is not None:
             pool.shutdown(wait=True)
         print(
-            f"q1course grade: interrupted; {out} holds what finished, run the same command to go on",
+            f"q1course grade: interrupted; {out} holds what finished, run the same command "
+            "to go on",
             file=sys.stderr,
         )
         return 130

@@ -1,4 +1,4 @@
-"""The student edition of q1course: the package a graded kernel sees, without the exercise's answers.
+"""The student edition of q1course: the package a graded kernel sees, without the exercise's answer.
 
 :func:`build` copies the installed package into a folder, leaving out the grader's hidden cases
 and its lesson modules, and rewrites the modules that hold an exercise's ``forbidden`` q1course
@@ -13,6 +13,7 @@ the stub. Forbidden names outside q1course (``cv2.cvtColor``) are left to :mod:`
 """
 
 import ast
+import compileall
 import importlib
 import shutil
 from pathlib import Path
@@ -22,7 +23,8 @@ import q1course
 from .tasks import tasks_of
 
 _LEFT_OUT = ("cases", "lesson[0-9]*.py", "__pycache__", "*.pyc")
-"""What a graded kernel never gets: hidden cases, the modules computing expected answers, bytecode."""
+"""What a graded kernel never gets: hidden cases, the modules computing expected answers, and the
+real package's bytecode (the edition compiles its own)."""
 MESSAGE = "`{name}` is not available while grading: it is what this exercise asks you to write"
 
 
@@ -126,7 +128,8 @@ def rewrite(source, module_name, names):
             targets = statement.targets if isinstance(statement, ast.Assign) else [statement.target]
             if len(targets) != 1 or not isinstance(targets[0], ast.Name):
                 raise ValueError(
-                    f"{module_name} line {statement.lineno}: cannot freeze a value computed by hidden code"
+                    f"{module_name} line {statement.lineno}: cannot freeze a value computed "
+                    "by hidden code"
                 )
             module = importlib.import_module(module_name)  # only for values to freeze
             value = getattr(module, targets[0].id)
@@ -146,7 +149,7 @@ def rewrite(source, module_name, names):
 
 
 def build(lesson, destination):
-    """Write the student edition for exercise ``lesson`` into ``destination`` (a new folder); return it."""
+    """Write the student edition of exercise ``lesson`` into a new folder ``destination``."""
     source, destination = package_dir(), Path(destination)
     shutil.copytree(source, destination, ignore=shutil.ignore_patterns(*_LEFT_OUT))
     for module_name, names in hidden_names(lesson).items():
@@ -157,6 +160,8 @@ def build(lesson, destination):
         path.write_text(
             rewrite(path.read_text(encoding="utf-8"), module_name, names), encoding="utf-8"
         )
+    # Bytecode now, once: the sandbox's copy is read-only, so each kernel would compile it again.
+    compileall.compile_dir(str(destination), quiet=1)
     for path in [
         destination,
         *destination.rglob("*"),

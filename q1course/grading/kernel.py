@@ -31,7 +31,8 @@ from . import prelude, sandbox
 _TIMEOUT = "Q1GradeTimeout"
 _PRELUDE = open(prelude.__file__, encoding="utf-8").read()
 _NO_EXIT = (
-    "def _q1grade_no_exit():\n    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
+    "def _q1grade_no_exit():\n"
+    "    raise SystemExit('exit() would stop the kernel; the grader keeps it')\n"
     "get_ipython().ask_exit = _q1grade_no_exit\ndel _q1grade_no_exit"
 )
 MAX_CELL_OUTPUT_CHARS = 1_000_000  # characters a student cell may print before the rest is dropped
@@ -55,7 +56,7 @@ class _Client(NotebookClient):
 
 
 class _KernelManager(AsyncKernelManager):
-    """The grader's interpreter as the kernel, wrapped in the sandbox's command when there is one."""
+    """The grader's interpreter as the kernel, wrapped in the sandbox's command if there is one."""
 
     jail = None  # a callable: kernel argv -> sandboxed argv, or None (--no-sandbox)
 
@@ -206,7 +207,7 @@ class Session:
 
     # -- running code ----------------------------------------------------------------------
     def _execute(self, source, timeout):
-        """Run ``source``; return (status, cell) with status ok / error / timeout / died / flooded."""
+        """Run ``source``; return (status, cell), status ok / error / timeout / died / flooded."""
         cell = nbformat.v4.new_code_cell(source)
         cell.metadata["q1_timeout"] = max(1, math.ceil(min(timeout, max(self.remaining(), 1))))
         self.client.nb.cells.append(cell)
@@ -228,7 +229,7 @@ class Session:
         return ("error" if errors else "ok"), cell
 
     def _responsive(self, wait=3):
-        """After a timeout: does the kernel answer within ``wait`` seconds (was the interrupt heard)?"""
+        """After a timeout: does the kernel answer within ``wait`` s (was the interrupt heard)?"""
         try:
             status, _ = self._execute("pass", wait)
         except Exception:
@@ -250,7 +251,8 @@ class Session:
         else:
             raise RuntimeError("the notebook kept killing its kernel")
         status, _ = self._execute(
-            f"__q1grade__ = {{}}\nexec(compile({_PRELUDE!r}, '<q1course-grader>', 'exec'), __q1grade__)",
+            "__q1grade__ = {}\n"
+            f"exec(compile({_PRELUDE!r}, '<q1course-grader>', 'exec'), __q1grade__)",
             30,
         )
         if status != "ok":
@@ -258,7 +260,7 @@ class Session:
         return self.notes
 
     def _run_cells(self):
-        """Run all code cells not skipped; return the index of one that killed or wedged the kernel."""
+        """Run the code cells not skipped; the index of one that killed or wedged the kernel."""
         for index, cell in enumerate(self.notebook.cells):
             if cell.cell_type != "code" or index in self.skip or _is_selfcheck(cell):
                 continue
@@ -272,7 +274,8 @@ class Session:
             if status == "timeout":
                 if not self._responsive():
                     self.notes.append(
-                        f"cell {index + 1} ran past {self.cell_timeout:g} s and ignored the interrupt;"
+                        f"cell {index + 1} ran past {self.cell_timeout:g} s and ignored the "
+                        "interrupt;"
                         " it was skipped"
                     )
                     return index
@@ -281,7 +284,8 @@ class Session:
                 )
             elif status == "flooded":
                 self.notes.append(
-                    f"cell {index + 1} printed more than {MAX_CELL_OUTPUT_CHARS:,} characters; the rest was dropped"
+                    f"cell {index + 1} printed more than {MAX_CELL_OUTPUT_CHARS:,} characters; "
+                    "the rest was dropped"
                 )
         return None
 

@@ -123,7 +123,7 @@ def _target(name):
 
 
 def _invoke(target, args, keep=None):
-    """Call ``target(*args)`` on decoded JSON ``args``; the reply payload (status, value or reason)."""
+    """Call ``target(*args)`` on decoded JSON ``args``; the reply (status, value or reason)."""
     started = time.perf_counter()
     try:
         args = [decode(arg, live=True) for arg in args]
@@ -176,7 +176,7 @@ def call(name, args_json, instantiate=False):
 
 
 def serve(name, path):
-    """Answer calls of ``name(*args)`` arriving as JSON lines on the Unix socket ``path``, one by one."""
+    """Answer calls of ``name(*args)`` coming as JSON lines on the Unix socket ``path``, in turn."""
     import socket
 
     target, missing = _target(name)

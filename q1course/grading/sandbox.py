@@ -223,7 +223,7 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
 
 
 def hand_over(*paths):
-    """Make ``paths`` (folders, recursively, and files) the sandboxed kernel's own when run as root."""
+    """As root, give ``paths`` (folders recursively, files) to the sandboxed kernel's user."""
     if not _as_root():
         return
     for path in paths:

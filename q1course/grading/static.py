@@ -1,4 +1,4 @@
-"""A lint of the student's code, read with ``ast`` before it runs: calls of what a task re-implements.
+"""A lint of the student's code, read with ``ast`` before it runs: calls of what a task rewrites.
 
 The guarantee that a graded function cannot use q1course's reference is structural (the sandbox
 shows the kernel a student edition of q1course, :mod:`.edition`, where those functions raise).
@@ -94,7 +94,7 @@ def analyse(notebook):
 
 
 def paths_of(expr, report):
-    """Dotted import paths an expression may refer to (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``).
+    """Dotted import paths an expression may name (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``).
 
     A name the grader cannot read statically becomes ``*``: ``getattr(v, "hsv" + "_mask")`` is
     ``q1course.vision.*``. ``m.__dict__["x"]`` and ``vars(m)["x"]`` are ``m.x`` too (and stay
@@ -223,7 +223,7 @@ def uses_of(name, forbidden, report):
     modules = {path.rsplit(".", 1)[0] for path in forbidden}
 
     def opaque(path):
-        """``path`` goes through a lookup the grader cannot follow (a computed name or a __dict__)."""
+        """``path`` goes through a lookup the lint cannot follow (a computed name, a __dict__)."""
         return ".*" in path or ".__dict__" in path or path == "sys.modules[]"
 
     def hit(path):

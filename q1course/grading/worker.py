@@ -46,7 +46,8 @@ def _working_copy(folder, workdir, notes):
     ]
     if sum(p.stat().st_size for p in files) > MAX_FOLDER_BYTES:
         notes.append(
-            f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; it was not copied"
+            f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; "
+            "it was not copied"
         )
         return
     for path in files:
@@ -103,7 +104,8 @@ def grade_notebook(
             results[task.id] = {
                 "points": 0,
                 "max": task.points,
-                "reason": f"`{task.function}` calls {', '.join(used)}, which is what it should implement",
+                "reason": f"`{task.function}` calls {', '.join(used)}, "
+                "which is what it should implement",
             }
         else:
             to_run.append(task)
