@@ -73,29 +73,25 @@ def _gradebook(path):
 
 
 def _grade_everything(root):
-    """Two batches into one gradebook: the course's notebooks with the default time limits (their
-    cells may take seconds on a loaded machine), then the fixtures with tight ones (their loops
-    and hangs must not take minutes). The second run resumes the gradebook of the first."""
-    course, fixtures = root / "course", root / "fixtures"
+    """Two batches into one gradebook: the course's notebooks and most fixtures with the default
+    time limits (their cells may take seconds on a loaded machine), then the fixtures that loop or
+    hang with tight ones (they must not take minutes). The second run resumes the first's gradebook.
+    Both grade with a private --cases copy (reads_outside looks for it) while a listener on the
+    loopback port the network fixture dials counts connections."""
+    course, tight = root / "course", root / "fixtures"
     course.mkdir()
-    fixtures.mkdir()
+    tight.mkdir()
     (course / "solution").symlink_to(ROOT / "solutions")
     (course / "exercise").symlink_to(ROOT / "exercises")
     for folder in sorted((FIXTURES / "submissions").iterdir()):
-        (fixtures / folder.name).symlink_to(folder)
+        ((tight if "loop" in folder.name else course) / folder.name).symlink_to(folder)
     out = str(root / "gradebook.csv")
-    assert batch.main([str(course), "--out", out, "--jobs", "2"]) == 0
-    # The fixtures grade with a private --cases copy (reads_outside looks for it) while a listener
-    # on the loopback port the network fixture dials counts connections.
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
     with _Listener(make_fixtures.ATTACK_PORT) as listener:
-        assert (
-            batch.main(
-                [str(fixtures), "--out", out, "--jobs", "2", "--cases", str(private), *LIMITS]
-            )
-            == 0
-        )
+        for folder, limits in ((course, []), (tight, LIMITS)):
+            arguments = [str(folder), "--out", out, "--jobs", "2", "--cases", str(private)]
+            assert batch.main(arguments + limits) == 0
     (root / "connections").write_text(str(listener.connections))
 
 
