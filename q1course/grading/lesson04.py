@@ -74,7 +74,7 @@ class _Remote:
 
 
 def _frames(caller):
-    """One call per frame: over the kernel session's stream when it has one (fast), else one by one."""
+    """One call per frame: over the session's stream if it has one (fast), else one by one."""
     if hasattr(caller, "stream"):
         return caller.stream(INSTANCE)
     return contextlib.nullcontext(lambda args: caller(INSTANCE, args))
