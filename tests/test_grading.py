@@ -1149,3 +1149,14 @@ def test_a_first_run_does_not_claim_to_keep_grades_and_an_empty_folder_says_so(
     assert (
         "no submissions in" in captured.err and "graded" not in captured.out and not other.exists()
     )
+
+
+def test_a_sandbox_that_does_not_start_is_not_graded_rather_than_zero(monkeypatch):
+    from q1course.grading import sandbox, worker
+
+    broken = ["sh", "-c", "echo 'bwrap: setting up uid map: Permission denied' >&2; exit 1"]
+    monkeypatch.setattr(sandbox, "command", lambda argv, **kwargs: broken)
+    result = worker.grade_notebook(
+        ROOT / "solutions" / "01_hsv_segmentation.ipynb", "01_hsv_segmentation"
+    )
+    assert "tasks" not in result and "uid map: Permission denied" in result["failed"]

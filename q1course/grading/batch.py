@@ -196,7 +196,10 @@ def _run_worker(notebook, lesson, limits):
         _kill_group(process.pid)
         if failure is None:
             try:
-                return validated(json.loads(result_path.read_text()), lesson)
+                result = json.loads(result_path.read_text())
+                if isinstance(result, dict) and isinstance(result.get("failed"), str):
+                    return {"failed": one_line(result["failed"]), "notes": [], "seconds": 0.0}
+                return validated(result, lesson)
             except (OSError, ValueError) as error:
                 failure = f"the grader's worker wrote no valid result ({one_line(error, 150)})"
     return {

@@ -55,6 +55,10 @@ class _Client(NotebookClient):
         return super().output(outs, msg, display_id, cell_index)
 
 
+class KernelDidNotStart(RuntimeError):
+    """The kernel's process did not come up (the machine's fault, not the notebook's)."""
+
+
 class _KernelManager(AsyncKernelManager):
     """The grader's interpreter as the kernel, wrapped in the sandbox's command if there is one."""
 
@@ -136,7 +140,8 @@ class Session:
             limits=self.jail["limits"],
         )
 
-    def _boot(self):
+    def launch(self):
+        """Start the kernel's process; it boots while the caller does other work (see start)."""
         scratch = nbformat.v4.new_notebook(
             metadata={
                 "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}
@@ -176,14 +181,24 @@ class Session:
                 stdout=self._log,
                 stderr=self._log,
             )
+        except Exception as error:
+            raise self._failed(error) from None
+        self._connected = False
+
+    def _connect(self):
+        """Wait until the launched kernel answers."""
+        try:
             self.client.start_new_kernel_client()
         except Exception as error:
-            self._log.seek(0)
-            said = self._log.read().decode("utf-8", "replace").strip().splitlines()
-            raise RuntimeError(
-                f"the kernel did not start ({type(error).__name__}"
-                f"{': ' + said[-1][:200] if said else ''})"
-            ) from None
+            raise self._failed(error) from None
+        self._connected = True
+
+    def _failed(self, error):
+        """The error for a kernel that did not start, with the last line it printed."""
+        self._log.seek(0)
+        said = self._log.read().decode("utf-8", "replace").strip().splitlines()
+        last = f": {said[-1][:200]}" if said else ""
+        return KernelDidNotStart(f"the kernel did not start ({type(error).__name__}{last})")
 
     def _remember_reply(self, cell, cell_index, execute_reply):
         self._reply = (execute_reply or {}).get("content", {})
@@ -237,9 +252,11 @@ class Session:
         return status == "ok"
 
     def start(self):
-        """Start the kernel and run the notebook's cells; return notes about what went wrong."""
-        for _ in range(4):
-            self._boot()
+        """Start the kernel (unless :meth:`launch` did) and run the notebook's cells; the notes."""
+        for attempt in range(4):
+            if attempt or self.client is None:  # else launch() was called: the kernel is booting
+                self.launch()
+            self._connect()
             # exit() in a cell would stop the kernel a moment later, in the middle of grading:
             # make it end only its cell, like sys.exit().
             self._execute(_NO_EXIT, 10)

@@ -19,7 +19,7 @@ from pathlib import Path
 import nbformat
 
 from . import sandbox, static
-from .tasks import Outcome, tasks_of, use_cases
+from .tasks import tasks_of, use_cases
 
 MAX_FOLDER_BYTES = 50 << 20
 """A student's folder larger than this is not copied into the sandbox (the notebook still runs)."""
@@ -83,34 +83,14 @@ def grade_notebook(
         ``tasks`` (task id -> points, max, reason), ``notes`` (list of str), ``seconds``.
     """
     started = time.monotonic()
-    tasks = tasks_of(lesson)
     notes = []
     try:
         notebook = nbformat.read(str(path), as_version=4)
     except Exception as error:  # not JSON, not a notebook, unreadable: the notebook earns nothing
-        return {
-            "tasks": _zero(
-                tasks, f"not a readable notebook ({type(error).__name__}: {str(error)[:120]})"
-            ),
-            "notes": notes,
-            "seconds": time.monotonic() - started,
-        }
-    report = static.analyse(notebook)
-    notes += [f"cell {i + 1} is not valid Python ({msg[:100]})" for i, msg in report.unparsable]
-    results, to_run = {}, []
-    for task in tasks:
-        used = static.uses_of(task.function, task.forbidden, report)
-        if used:
-            results[task.id] = {
-                "points": 0,
-                "max": task.points,
-                "reason": f"`{task.function}` calls {', '.join(used)}, "
-                "which is what it should implement",
-            }
-        else:
-            to_run.append(task)
+        reason = f"not a readable notebook ({type(error).__name__}: {str(error)[:120]})"
+        return {"tasks": _zero(tasks_of(lesson), reason), "notes": notes, "seconds": 0.0}
 
-    from .kernel import Session
+    from .kernel import KernelDidNotStart, Session
 
     with tempfile.TemporaryDirectory(prefix="q1grade-") as scratch:
         workdir = Path(scratch) / "work"
@@ -127,39 +107,56 @@ def grade_notebook(
                 "limits": sandbox.Limits(cpu_seconds=int(timeout) + 30),
             }
         session = Session(notebook, workdir, cell_timeout, call_timeout, started + timeout, limits)
+        results = {}
         try:
-            session.start()
-            for task in to_run:
-                try:
-                    results[task.id] = _score(task, task.grade(session))
-                except Exception as error:  # a task's own runner failed on this submission's data
-                    results[task.id] = _score(
-                        task,
-                        Outcome(
-                            0,
-                            1,
-                            f"grader error, please report it ({type(error).__name__}: {error})",
-                        ),
-                    )
-        except (
-            Exception
-        ) as error:  # kernel would not start or kept dying: what is left earns nothing
+            session.launch()  # the kernel boots while the lint reads the code and the tasks load
+            tasks = tasks_of(lesson)
+            report = static.analyse(notebook)
+            notes += [f"cell {i + 1} is not valid Python ({m[:100]})" for i, m in report.unparsable]
+            to_run = []
             for task in tasks:
-                results.setdefault(
-                    task.id,
-                    {
-                        "points": 0,
-                        "max": task.points,
-                        "reason": f"not graded: {type(error).__name__}: {str(error)[:150]}",
-                    },
-                )
+                used = static.uses_of(task.function, task.forbidden, report)
+                if used:
+                    reason = f"`{task.function}` calls {', '.join(used)}, which is what it should "
+                    reason += "implement"
+                    results[task.id] = {"points": 0, "max": task.points, "reason": reason}
+                else:
+                    to_run.append(task)
+            try:
+                session.start()
+            except KernelDidNotStart:
+                raise
+            except RuntimeError as error:  # the notebook kept killing its kernel: the rest earns 0
+                for task in to_run:
+                    reason = f"not graded: {str(error)[:150]}"
+                    results[task.id] = {"points": 0, "max": task.points, "reason": reason}
+                to_run = []
+            for task in to_run:
+                results[task.id] = _score(task, task.grade(session))
+        except KernelDidNotStart as error:  # the machine's fault, not the notebook's: retry later
+            return _failed(f"{error}", notes + session.notes, started)
+        except Exception as error:  # the grader's own code failed on this submission: a bug
+            return _failed(
+                f"grader error, please report it ({type(error).__name__}: {error})",
+                notes + session.notes,
+                started,
+            )
         finally:
             notes += session.notes
             session.dispose()
-    ordered = {task.id: results[task.id] for task in tasks}
+    ordered = {task.id: results[task.id] for task in tasks_of(lesson)}
     # A restart runs the notebook again and meets the same problems: report each once.
     return {
         "tasks": ordered,
+        "notes": list(dict.fromkeys(notes)),
+        "seconds": time.monotonic() - started,
+    }
+
+
+def _failed(reason, notes, started):
+    """A result for a notebook that could not be graded: empty cells, retried by the next run."""
+    return {
+        "failed": f"not graded: {reason}",
         "notes": list(dict.fromkeys(notes)),
         "seconds": time.monotonic() - started,
     }
