@@ -257,6 +257,9 @@ class Session:
             if attempt or self.client is None:  # else launch() was called: the kernel is booting
                 self.launch()
             self._connect()
+            if self.jail:
+                sandbox.lock(self._sockets)
+                self._execute(sandbox.SUBMISSION_COPY, 30)
             # exit() in a cell would stop the kernel a moment later, in the middle of grading:
             # make it end only its cell, like sys.exit().
             self._execute(_NO_EXIT, 10)

@@ -3,10 +3,11 @@
 :func:`command` wraps a kernel's command line so that the kernel sees only: the system's
 ``/usr`` (and the usual ``/bin``, ``/lib`` links, a few ``/etc`` files), the grader's Python
 read-only, the exercise's student edition of q1course (:mod:`.edition`) where the package lives,
-a private tmpfs ``/tmp`` and ``HOME``, a writable copy of the submission's folder and the folder of
-the kernel's connection sockets. It has its own user, PID, IPC, UTS and network namespaces (no
-network at all), dies with the worker, and has limits on processes, address space, file size and
-CPU time, so a fork or memory bomb costs its own notebook.
+a private tmpfs ``/tmp`` and ``HOME`` (its working folder, a copy of the submission's folder, is
+there), the submission's folder read-only and the folder of the kernel's connection sockets. It
+has its own user, PID, IPC, UTS and network namespaces (no network at all), dies with the worker,
+and has limits on processes, address space, file size and CPU time, so a fork or memory bomb
+costs its own notebook.
 
 Run as root, the sandbox is built by root (so it can bind an interpreter under ``/root``) and the
 kernel then drops to ``nobody`` (uid 65534) in a user namespace of its own: the kernel would
@@ -24,6 +25,11 @@ from pathlib import Path
 NOBODY = 65534
 HOME = "/home/student"
 WORK = "/home/student/work"
+SUBMISSION = "/home/student/.submission"
+SUBMISSION_COPY = (
+    f"import shutil\nshutil.copytree({SUBMISSION!r}, {WORK!r}, dirs_exist_ok=True)\ndel shutil"
+)
+"""The kernel's first cell in the sandbox: the submission's files into its working folder."""
 _TOOLS = ("bwrap", "prlimit", "setpriv", "unshare")
 _ETC = (
     "alternatives",
@@ -152,7 +158,8 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
     kernel_argv : list of str
         The kernel's own command (``sys.executable -m ipykernel_launcher -f CONNECTION``).
     work : path
-        The submission's working copy; the kernel's ``WORK`` folder and current directory.
+        The submission's files, bound read-only and copied into the kernel's ``WORK`` folder (its
+        current directory) by the first cell, :data:`SUBMISSION_COPY`.
     sockets : path
         Folder of the connection file and the ``ipc`` sockets, bound at the same path.
     edition : path
@@ -170,10 +177,16 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
     args += _ancestor_dirs(roots + [str(package_dir), str(sockets)], made)
     for root in roots:
         args += ["--ro-bind", root, root]
+    # The submission's files are bound read-only; the kernel works on a copy in its HOME tmpfs
+    # (SUBMISSION_COPY), so all it writes is bounded by the tmpfs size, never on the host's disk.
     args += [
-        "--bind",
-        str(work),
+        "--perms",
+        "1777",
+        "--dir",
         WORK,
+        "--ro-bind",
+        str(work),
+        SUBMISSION,
         "--bind",
         str(sockets),
         str(sockets),
@@ -220,6 +233,18 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
             "--",
         ] + payload
     return args + ["--"] + payload + list(kernel_argv)
+
+
+def lock(folder):
+    """As root, take ``folder`` back from the sandbox's user: it can create no more files there.
+
+    The kernel's socket folder is the one folder on the host's disk it may write to; once the
+    kernel has made its sockets, nothing else needs to be made there. (Without root the kernel has
+    the grader's uid and could change the folder's mode back, so there is nothing to gain.)
+    """
+    if _as_root():
+        os.chown(folder, 0, 0)
+        os.chmod(folder, 0o755)
 
 
 def hand_over(*paths):
