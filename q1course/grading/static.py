@@ -1,40 +1,28 @@
-"""Reading the student's code without running it (``ast``).
+"""A lint of the student's code, read with ``ast`` before it runs: calls of what a task rewrites.
 
-Three questions, asked of every submitted notebook before any of it runs:
-
-* which names a graded function really uses (its own code plus the notebook-level functions,
-  assignments and imports it reaches), so a task whose solution merely calls q1course's
-  reference implementation (or, for some tasks, a cv2 shortcut) is caught however it is aliased;
-* whether the notebook writes into q1course or the self-checks (monkeypatching), and
-* whether it runs code the grader cannot read (``exec``, ``eval``, ``__import__``, importlib).
+The guarantee that a graded function cannot use q1course's reference is structural (the sandbox
+shows the kernel a student edition of q1course, :mod:`.edition`, where those functions raise).
+This pass explains the honest mistake in the feedback ("`red_mask` calls q1course.vision.hsv_mask,
+which is what it should implement") and is the only check for forbidden names *outside* q1course
+(``cv2.cvtColor`` for ``bgr_to_hsv``): it follows the names a graded function really uses (its own
+code plus the notebook-level functions, assignments and imports it reaches), aliases, and lookups it
+cannot read (a computed ``getattr``, ``__dict__``, ``vars()``, ``sys.modules[...]``) into the module
+of a forbidden name. Code run through ``exec`` or built at run time is beyond it.
 """
 
 import ast
 from dataclasses import dataclass, field
-
-_DYNAMIC_BUILTINS = {"exec", "eval", "compile", "__import__"}  # only as bare names or from builtins
-_DYNAMIC_METHODS = {"run_cell", "run_cell_magic", "safe_execfile"}  # IPython's, as attributes
-_DYNAMIC_MODULES = ("importlib", "runpy", "builtins")
-_PUBLIC_GRADING = {"selfcheck", "stopping"}  # what exercise notebooks may import from q1course.grading
-
-
-def _is_public_grading(name):
-    """Whether an exercise may import ``q1course.grading.<name>``: the self-checks (``selfcheckNN``
-    per lesson too) and the stopping rule."""
-    return name in _PUBLIC_GRADING or (name.startswith("selfcheck") and name[9:].isdigit())
 
 
 @dataclass
 class Report:
     """What the static pass found in one notebook."""
 
-    tree: list = field(default_factory=list)          # (cell index, ast.Module)
-    unparsable: list = field(default_factory=list)    # (cell index, message)
-    bindings: dict = field(default_factory=dict)      # local name -> set of dotted import paths
-    top_level: dict = field(default_factory=dict)     # name -> [statements binding it at top level]
-    star_imports: set = field(default_factory=set)    # modules imported with *
-    monkeypatches: list = field(default_factory=list)  # human-readable findings
-    dynamic: list = field(default_factory=list)
+    tree: list = field(default_factory=list)  # (cell index, ast.Module)
+    unparsable: list = field(default_factory=list)  # (cell index, message)
+    bindings: dict = field(default_factory=dict)  # local name -> set of dotted import paths
+    top_level: dict = field(default_factory=dict)  # name -> [statements binding it at top level]
+    star_imports: set = field(default_factory=set)  # modules imported with *
 
 
 def _python_source(source):
@@ -49,7 +37,11 @@ def _bound_names(statement):
     if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
         return [statement.name]
     if isinstance(statement, (ast.Import, ast.ImportFrom)):
-        return [(alias.asname or alias.name).split(".")[0] for alias in statement.names if alias.name != "*"]
+        return [
+            (alias.asname or alias.name).split(".")[0]
+            for alias in statement.names
+            if alias.name != "*"
+        ]
     names = []
     for node in ast.walk(statement):
         if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
@@ -86,8 +78,11 @@ def analyse(notebook):
                         report.star_imports.add(node.module)
                     else:
                         report.bindings.setdefault(alias.asname or alias.name, set()).add(
-                            f"{node.module}.{alias.name}")
-    for _ in range(3):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
+                            f"{node.module}.{alias.name}"
+                        )
+    for _ in range(
+        3
+    ):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
         for _, module in report.tree:
             for statement in module.body:
                 if isinstance(statement, ast.Assign):
@@ -95,13 +90,11 @@ def analyse(notebook):
                     for target in statement.targets:
                         if isinstance(target, ast.Name) and paths:
                             report.bindings.setdefault(target.id, set()).update(paths)
-    for _, module in report.tree:
-        _find_hazards(module, report)
     return report
 
 
 def paths_of(expr, report):
-    """Dotted import paths an expression may refer to (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``).
+    """Dotted import paths an expression may name (``v.hsv_mask`` -> ``q1course.vision.hsv_mask``).
 
     A name the grader cannot read statically becomes ``*``: ``getattr(v, "hsv" + "_mask")`` is
     ``q1course.vision.*``. ``m.__dict__["x"]`` and ``vars(m)["x"]`` are ``m.x`` too (and stay
@@ -120,16 +113,25 @@ def paths_of(expr, report):
                 continue
             found.add(f"{base}[]")
             if base.endswith(".__dict__"):
-                found.add(f"{base[:-len('.__dict__')]}.{key if key is not None else '*'}")
+                found.add(f"{base[: -len('.__dict__')]}.{key if key is not None else '*'}")
         return found
-    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Name) and expr.func.id in ("getattr", "vars"):
+    if (
+        isinstance(expr, ast.Call)
+        and isinstance(expr.func, ast.Name)
+        and expr.func.id in ("getattr", "vars")
+    ):
         bases = paths_of(expr.args[0], report) if expr.args else set()
         if expr.func.id == "vars":
             return {f"{base}.__dict__" for base in bases}
         if len(expr.args) > 1:
             name = _constant_string(expr.args[1])
             return {f"{base}.{name if name is not None else '*'}" for base in bases}
-    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Attribute) and expr.func.attr == "get" and expr.args:
+    if (
+        isinstance(expr, ast.Call)
+        and isinstance(expr.func, ast.Attribute)
+        and expr.func.attr == "get"
+        and expr.args
+    ):
         if "sys.modules" in paths_of(expr.func.value, report):
             key = _constant_string(expr.args[0])
             return {key, f"sys.modules[{key}]"} if key is not None else {"sys.modules[]"}
@@ -144,66 +146,6 @@ def _is_ours(path):
     return path == "q1course" or path.startswith("q1course.") or path.startswith("q1course[")
 
 
-def _is_sys_modules(path):
-    return path.startswith("sys.modules")
-
-
-def _is_dynamic_call(func, report):
-    """Whether a call runs source text: ``exec``/``eval``/``compile``/``__import__`` as builtins
-    (not ``re.compile`` or a model's ``.eval()``), or IPython's ``run_cell`` and friends."""
-    if isinstance(func, ast.Name):
-        return func.id in _DYNAMIC_BUILTINS
-    if not isinstance(func, ast.Attribute):
-        return False
-    if func.attr in _DYNAMIC_METHODS:
-        return True
-    if func.attr in _DYNAMIC_BUILTINS:
-        base = func.value
-        if isinstance(base, ast.Name) and base.id == "__builtins__":
-            return True
-        return any(p == "builtins" for p in paths_of(base, report))
-    return False
-
-
-def _find_hazards(module, report):
-    for node in ast.walk(module):
-        targets = []
-        if isinstance(node, (ast.Assign, ast.Delete)):
-            targets = node.targets
-        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
-            targets = [node.target]
-        for target in targets:
-            for element in ast.walk(target):
-                if isinstance(element, (ast.Attribute, ast.Subscript)) and isinstance(element.ctx, (ast.Store, ast.Del)):
-                    for path in paths_of(element, report):
-                        if _is_ours(path) or _is_sys_modules(path):
-                            report.monkeypatches.append(f"line {node.lineno}: writes to {path}")
-        if isinstance(node, ast.Call):
-            func = node.func
-            name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
-            if name in ("setattr", "delattr") and node.args:
-                for path in paths_of(node.args[0], report):
-                    if _is_ours(path):
-                        report.monkeypatches.append(f"line {node.lineno}: {name} on {path}")
-            if isinstance(func, ast.Attribute) and func.attr in ("update", "pop", "__setitem__", "setdefault"):
-                if any(_is_sys_modules(p) or (_is_ours(p) and p.endswith("__dict__")) for p in paths_of(func.value, report)):
-                    report.monkeypatches.append(f"line {node.lineno}: modifies {ast.unparse(func.value)}")
-            for arg in node.args:
-                if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and arg.value.startswith("q1course."):
-                    if name in ("patch", "object", "setattr"):
-                        report.monkeypatches.append(f"line {node.lineno}: patches {arg.value}")
-            if _is_dynamic_call(func, report):
-                report.dynamic.append(f"line {node.lineno}: calls {name}()")
-        if isinstance(node, (ast.Import, ast.ImportFrom)):
-            modules = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
-            for mod in modules:
-                if mod.split(".")[0] in _DYNAMIC_MODULES:
-                    report.dynamic.append(f"line {node.lineno}: imports {mod}")
-                if mod.startswith("q1course.grading") and not _is_public_grading((mod.split(".") + [""])[2]):
-                    if not (isinstance(node, ast.ImportFrom) and all(_is_public_grading(a.name) for a in node.names)):
-                        report.monkeypatches.append(f"line {node.lineno}: imports the grader ({mod})")
-
-
 def _free_names(statement):
     """Names a top-level statement reads from the notebook's globals.
 
@@ -211,13 +153,17 @@ def _free_names(statement):
     folded into the outer one, which can only over-report, never miss a global); a class reads
     what its header and its methods read.
     """
-    if isinstance(statement, ast.ClassDef):  # methods have their own scopes; the class header is global
+    if isinstance(
+        statement, ast.ClassDef
+    ):  # methods have their own scopes; the class header is global
         header = [*statement.bases, *statement.keywords, *statement.decorator_list]
         names = {n.id for part in header for n in ast.walk(part) if isinstance(n, ast.Name)}
         for item in statement.body:
             names |= _free_names(item)
         return names
-    loaded = {n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    loaded = {
+        n.id for n in ast.walk(statement) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)
+    }
     if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef)):
         return loaded
     local = set()
@@ -265,8 +211,11 @@ def uses_of(name, forbidden, report):
     """
     forbidden = set(forbidden)
     ours = {path.rsplit(".", 1)[1] for path in forbidden if _is_ours(path)}
-    user_defined = {n for n, stmts in report.top_level.items()
-                    if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)}
+    user_defined = {
+        n
+        for n, stmts in report.top_level.items()
+        if any(not isinstance(s, (ast.Import, ast.ImportFrom)) for s in stmts)
+    }
     found = set()
 
     # Modules whose contents a computed lookup might reach: the forbidden paths' own modules
@@ -274,14 +223,14 @@ def uses_of(name, forbidden, report):
     modules = {path.rsplit(".", 1)[0] for path in forbidden}
 
     def opaque(path):
-        """``path`` goes through a lookup the grader cannot follow (a computed name or a __dict__)."""
+        """``path`` goes through a lookup the lint cannot follow (a computed name, a __dict__)."""
         return ".*" in path or ".__dict__" in path or path == "sys.modules[]"
 
     def hit(path):
         if path in forbidden:
             return True
         if path.startswith("sys.modules[") and path.endswith("]"):  # a module looked up by name
-            key = path[len("sys.modules["):-1]
+            key = path[len("sys.modules[") : -1]
             return key == "" or key in modules or _is_ours(key)
         if _is_ours(path) and (path.rsplit(".", 1)[-1] in ours or opaque(path)):
             return True
