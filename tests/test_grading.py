@@ -663,10 +663,10 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
     for case in tasks["03.max_stable_kp"].cases():
         fx, tau = case.args
         assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
-    assert PHASE_MARGIN_DEG == 45.0  # the design rule; pi / 4 below is its closed form
+    assert PHASE_MARGIN_DEG == 60.0  # the course's design rule (lesson 03b); pi / 6 below is its closed form
     for case in tasks["03.choose_kp"].cases():
         fx, tau = case.args
-        assert case.expected == pytest.approx(math.pi / (4 * tau * fx), rel=2e-3)
+        assert case.expected == pytest.approx(math.pi / (6 * tau * fx), rel=2e-3)
     for case in tasks["04.wheel_speeds"].cases():
         v, w, r, b = case.args
         assert case.expected == pytest.approx(((v - w * b / 2) / r, (v + w * b / 2) / r))
