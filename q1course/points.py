@@ -28,6 +28,9 @@ from q1course import camera, vision
 from q1course._checks import real_number
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+# segment_plane runs its RANSAC trials on parallel threads, so a seed alone does not make it repeat
+# (about 1 call in 30 found another plane); on one thread it does.
+o3d.utility.set_max_threads(1)
 
 EPS = 0.05
 """The article's DBSCAN radius in metres: points closer than this are neighbours."""
