@@ -23,6 +23,8 @@ import cv2
 import numpy as np
 
 from q1course import ASSETS, vision
+from q1course._checks import bgr_image
+from q1course._checks import mask as mask_of
 
 MODEL_PATH = ASSETS / "learned" / "ball_mlp.onnx"
 """The shipped model (built by ``q1course data train`` with :data:`TRAINING`)."""
@@ -77,7 +79,7 @@ def features(bgr):
     ndarray, (h * w, len(FEATURES)) float32
         One row per pixel of the frame resized to :data:`WORK_WIDTH` (row-major).
     """
-    bgr = vision._check_bgr(bgr)
+    bgr = bgr_image("bgr", bgr)
     size = _work_size(bgr.shape)
     small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA) if size != bgr.shape[1::-1] else bgr
     img = small.astype(np.float32) * np.float32(1 / 255)
@@ -149,7 +151,7 @@ class LearnedDetector:
 
     def probability(self, bgr):
         """Ball probability per pixel at the working resolution, ``(h, w)`` float32 0..1."""
-        bgr = vision._check_bgr(bgr)
+        bgr = bgr_image("bgr", bgr)
         w, h = _work_size(bgr.shape)
         (prob,) = self._session.run([self._output], {self._input: features(bgr)})
         return prob[:, 1].reshape(h, w)
@@ -389,7 +391,7 @@ class Evaluation:
 
 def iou(mask, truth):
     """Intersection over union of two binary masks (any non-zero is set); 1.0 if both are empty."""
-    a, b = vision._check_mask(mask, "mask") > 0, vision._check_mask(truth, "truth") > 0
+    a, b = mask_of("mask", mask) > 0, mask_of("truth", truth) > 0
     if a.shape != b.shape:
         raise ValueError(f"mask and truth must have the same shape, got {a.shape} and {b.shape}")
     union = np.count_nonzero(a | b)
