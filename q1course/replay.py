@@ -382,6 +382,8 @@ def main(argv=None):
         stages = _stages_from(args, parser)
         if stages is None:
             return 2
+    if args.bag_jpeg and args.bag is None:
+        parser.error("--bag-jpeg needs --bag DIR (it chooses how the bag stores images)")
     bag_path = None if args.bag is None else Path(args.bag)
     if bag_path is not None and (bag_path.exists() or not bag_path.parent.is_dir()):
         parser.print_usage(sys.stderr)

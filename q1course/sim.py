@@ -140,7 +140,7 @@ class World:
     def reset(self, seed=None):
         """Start the scenario again; with ``seed`` given, a new seeded placement."""
         if seed is not None:
-            integer("seed", seed)
+            integer("seed", seed, minimum=0)
             self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
         mujoco.mj_resetData(self.model, self.data)

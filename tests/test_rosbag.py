@@ -335,6 +335,9 @@ def test_follow_bag_on_the_command_line(tmp_path, capsys):
         "--out",
         str(tmp_path / "run.mp4"),
     ]
+    with pytest.raises(SystemExit) as refused:
+        main(args + ["--bag-jpeg"])  # without --bag there is no bag to compress
+    assert refused.value.code == 2 and "--bag-jpeg needs --bag" in capsys.readouterr().err
     assert main(args + ["--bag", str(tmp_path / "cli_bag"), "--bag-jpeg"]) == 0
     assert "bag: " in capsys.readouterr().out
     types, messages = _independent(tmp_path / "cli_bag")

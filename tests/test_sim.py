@@ -256,6 +256,8 @@ def test_bad_world_arguments_are_named(kwargs, message):
 def test_bad_arguments_to_world_methods_are_named(world):
     with pytest.raises(TypeError, match="seed"):
         world.reset(seed="three")
+    with pytest.raises(ValueError, match="seed must be an int >= 0"):
+        world.reset(seed=-1)
     with pytest.raises(ValueError, match="duration"):
         world.step(-1)
     with pytest.raises(ValueError, match="name must be one of"):
