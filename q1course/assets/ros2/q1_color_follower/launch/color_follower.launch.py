@@ -19,33 +19,27 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    config = os.path.join(
-        get_package_share_directory("q1_color_follower"), "config", "q1_follower.yaml"
-    )
+    config = os.path.join(get_package_share_directory('q1_color_follower'), 'config',
+                          'q1_follower.yaml')
     with open(config) as handle:
-        safety = yaml.safe_load(handle)["safety_layer"]["ros__parameters"]
-    use_sim_time = LaunchConfiguration("use_sim_time")
-    clock = {"use_sim_time": use_sim_time}
-    return LaunchDescription(
-        [
-            DeclareLaunchArgument(
-                "use_sim_time",
-                default_value="false",
-                description="use /clock (e.g. from ros2 bag play --clock)",
-            ),
-            Node(
-                package="q1_color_follower",
-                executable="color_detector",
-                name="color_detector",
-                output="screen",
-                parameters=[config, clock],
-            ),
-            Node(
-                package="q1_color_follower",
-                executable="simple_controller",
-                name="simple_controller",
-                output="screen",
-                parameters=[config, {"safety_layer." + k: v for k, v in safety.items()}, clock],
-            ),
-        ]
-    )
+        safety = yaml.safe_load(handle)['safety_layer']['ros__parameters']
+    use_sim_time = LaunchConfiguration('use_sim_time')
+    clock = {'use_sim_time': use_sim_time}
+    return LaunchDescription([
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='use /clock (e.g. from ros2 bag play --clock)'),
+        Node(
+            package='q1_color_follower',
+            executable='color_detector',
+            name='color_detector',
+            output='screen',
+            parameters=[config, clock],
+        ),
+        Node(
+            package='q1_color_follower',
+            executable='simple_controller',
+            name='simple_controller',
+            output='screen',
+            parameters=[config, {'safety_layer.' + k: v for k, v in safety.items()}, clock],
+        ),
+    ])

@@ -17,24 +17,25 @@ from q1course.vision import draw_target
 
 
 class ColorDetector(Node):
+
     def __init__(self):
-        super().__init__("color_detector")
-        declared = declared_parameters("color_detector")
+        super().__init__('color_detector')
+        declared = declared_parameters('color_detector')
         for name, default in declared.items():
             self.declare_parameter(name, default)
-        self.core = ColorDetectorCore({name: self.get_parameter(name).value for name in declared})
+        self.core = ColorDetectorCore(
+            {name: self.get_parameter(name).value for name in declared})
         self.bridge = CvBridge()
         self.subscription = self.create_subscription(
-            Image, "/camera/image_raw", self.image_callback, 10
-        )
-        self.publisher = self.create_publisher(PointStamped, "/target_position", 10)
+            Image, '/camera/image_raw', self.image_callback, 10)
+        self.publisher = self.create_publisher(PointStamped, '/target_position', 10)
         # The article's annotated window, as a topic (rqt_image_view): a robot has no screen.
-        self.debug_publisher = self.create_publisher(Image, "/color_detector/debug_image", 10)
-        self.get_logger().info("color_detector: /camera/image_raw -> /target_position")
+        self.debug_publisher = self.create_publisher(Image, '/color_detector/debug_image', 10)
+        self.get_logger().info('color_detector: /camera/image_raw -> /target_position')
 
     def image_callback(self, msg):
         try:
-            bgr = self.bridge.imgmsg_to_cv2(msg, desired_encoding="bgr8")
+            bgr = self.bridge.imgmsg_to_cv2(msg, desired_encoding='bgr8')
         except CvBridgeError as error:
             log(self.get_logger(), ColorDetectorCore.conversion_failed(error))
             return
@@ -44,14 +45,14 @@ class ColorDetector(Node):
         if detection is not None:
             point = PointStamped()
             point.header.stamp = msg.header.stamp  # the image's time, not now()
-            point.header.frame_id = "camera_frame"
+            point.header.frame_id = 'camera_frame'
             point.point.x = float(detection.target.x)
             point.point.y = float(detection.target.y)
             point.point.z = 0.0
             self.publisher.publish(point)
         if self.debug_publisher.get_subscription_count() > 0:
             target = None if detection is None else detection.target
-            debug = self.bridge.cv2_to_imgmsg(draw_target(bgr, target), encoding="bgr8")
+            debug = self.bridge.cv2_to_imgmsg(draw_target(bgr, target), encoding='bgr8')
             debug.header = msg.header
             self.debug_publisher.publish(debug)
 
@@ -61,7 +62,7 @@ def main(args=None):
     try:
         node = ColorDetector()
     except ParameterError as error:
-        rclpy.logging.get_logger("color_detector").fatal(f"bad parameter: {error}")
+        rclpy.logging.get_logger('color_detector').fatal(f'bad parameter: {error}')
         rclpy.shutdown()
         return 1
     try:
@@ -74,5 +75,5 @@ def main(args=None):
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -17,24 +17,22 @@ from q1course.ros2_nodes import SimpleControllerCore, declared_parameters, forwa
 
 
 class SimpleController(Node):
+
     def __init__(self):
-        super().__init__("simple_controller")
+        super().__init__('simple_controller')
         forward_logging(self.get_logger())  # the safety layer's events, in this node's log
-        declared = declared_parameters("simple_controller")
+        declared = declared_parameters('simple_controller')
         for name, default in declared.items():
             self.declare_parameter(name, default)
         self.core = SimpleControllerCore(
-            {name: self.get_parameter(name).value for name in declared}
-        )
-        self.publisher = self.create_publisher(Twist, "/cmd_vel", 10)
+            {name: self.get_parameter(name).value for name in declared})
+        self.publisher = self.create_publisher(Twist, '/cmd_vel', 10)
         self.subscription = self.create_subscription(
-            PointStamped, "/target_position", self.target_callback, 10
-        )
+            PointStamped, '/target_position', self.target_callback, 10)
         self.estop_subscription = self.create_subscription(
-            Bool, "/emergency_stop", self.estop_callback, 10
-        )
+            Bool, '/emergency_stop', self.estop_callback, 10)
         self.timer = self.create_timer(self.core.timer_period, self.timer_callback)
-        self.get_logger().info("simple_controller: /target_position -> /cmd_vel")
+        self.get_logger().info('simple_controller: /target_position -> /cmd_vel')
 
     def now(self):
         """The node's clock in seconds (simulation time with use_sim_time:=true)."""
@@ -68,7 +66,7 @@ def main(args=None):
     try:
         node = SimpleController()
     except ParameterError as error:
-        rclpy.logging.get_logger("simple_controller").fatal(f"bad parameter: {error}")
+        rclpy.logging.get_logger('simple_controller').fatal(f'bad parameter: {error}')
         rclpy.shutdown()
         return 1
     try:
@@ -87,5 +85,5 @@ def main(args=None):
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()
