@@ -104,3 +104,20 @@ def mask(name, value):
     if value.size == 0:
         raise ValueError(f"{name} is empty: shape {value.shape}")
     return np.ascontiguousarray(value)
+
+
+def detection(value, source="detector"):
+    """What a detector returned: ``None`` or a target with finite ``.x``, ``.y`` (pixels)."""
+    if value is None:
+        return None
+    try:
+        x, y = float(value.x), float(value.y)
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(
+            f"{source} must return a Target (with .x, .y in pixels) or None, got {value!r}"
+        ) from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(
+            f"{source} returned a target at non-finite pixels ({x}, {y}); return None for no target"
+        )
+    return value

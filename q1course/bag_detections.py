@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from q1course import vision
+from q1course._checks import detection
 from q1course.camera import Q1_CAMERA, Intrinsics
 from q1course.controller import article_controller
 from q1course.rosbag import (
@@ -104,20 +105,6 @@ def _outputs(bag, out):
     return out, new_bag
 
 
-def _checked_target(target):
-    if target is None:
-        return None
-    try:
-        x, y = float(target.x), float(target.y)
-    except (AttributeError, TypeError, ValueError):
-        raise TypeError(
-            f"detector must return a Target (.x, .y in pixels) or None, got {target!r}"
-        ) from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"detector returned non-finite pixels ({x}, {y}); return None instead")
-    return target
-
-
 def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target, controller=None):
     """Run a detector and a controller over every image of a ROS 2 bag; write a CSV and a bag.
 
@@ -170,7 +157,7 @@ def detect_bag(bag, topic=IMAGE_TOPIC, out=None, *, detector=vision.find_target,
                             "/cmd_vel": TOPICS["/cmd_vel"],
                         },
                     )
-                target = _checked_target(detector(image))
+                target = detection(detector(image))
                 command = controller(target)
                 v, w = float(command.linear_x), float(command.angular_z)
                 if target is None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from q1course import sim, vision
-from q1course._checks import function, instance_of, integer, real_number
+from q1course._checks import detection, function, instance_of, integer, real_number
 from q1course.controller import Twist, article_controller
 from q1course.kinematics import body_twist as body_twist  # public here too: lessons use loop.*
 from q1course.kinematics import wheel_speeds
@@ -255,22 +255,6 @@ class Episode:
 
 
 # --- the loop --------------------------------------------------------------------------------
-def _checked_target(target):
-    if target is None:
-        return None
-    try:
-        x, y = float(target.x), float(target.y)
-    except (AttributeError, TypeError, ValueError):
-        raise TypeError(
-            f"detector must return a Target (with .x, .y in pixels) or None, got {target!r}"
-        ) from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(
-            f"detector returned a target at non-finite pixels ({x}, {y}); return None for no target"
-        )
-    return target
-
-
 def _checked_twist(twist, source):
     try:
         v, w = float(twist.linear_x), float(twist.angular_z)
@@ -473,7 +457,7 @@ def follow(
         for k in range(n):
             image = world.render()
             watch.lap("render")
-            target = _checked_target(detector(image))
+            target = detection(detector(image))
             watch.lap("detect")
             published = controller(target)
             if published is not None:

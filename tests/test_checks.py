@@ -121,3 +121,15 @@ def test_world_methods_follow_the_rule():
         ]:
             with pytest.raises(error, match=word):
                 call()
+
+
+def test_detection_accepts_none_and_targets_and_names_the_source():
+    from q1course.vision import Target
+
+    assert _checks.detection(None) is None
+    target = Target(1.0, 2.0, 3.0)
+    assert _checks.detection(target) is target
+    with pytest.raises(TypeError, match="learned must return a Target"):
+        _checks.detection((1, 2), source="learned")
+    with pytest.raises(ValueError, match="non-finite pixels"):
+        _checks.detection(Target(float("nan"), 2.0, 3.0))
