@@ -15,6 +15,20 @@ import nbformat
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def solution_cells(lesson):
+    """The solution's code cells that define things (imports, functions), markers removed."""
+    notebook = nbformat.read(str(ROOT / "solutions" / f"{lesson}.ipynb"), as_version=4)
+    cells = []
+    for cell in notebook.cells:
+        if cell.cell_type != "code" or cell.metadata.get("q1course", {}).get("selfcheck"):
+            continue
+        if "### BEGIN SOLUTION" in cell.source or cell.source.lstrip().startswith(
+            ("import", "from")
+        ):
+            cells.append(re.sub(r"(?m)^[ \t]*### (BEGIN|END) SOLUTION[ \t]*\n", "", cell.source))
+    return cells
+
+
 @dataclass(frozen=True)
 class Mistake:
     name: str
@@ -22,9 +36,25 @@ class Mistake:
     function: str
     origin: str
     source: str
+    check: str = ""  # "module.check" when not selfcheck.check_<function> (exercise 08's checks)
+    task: str = ""  # the task id that loses points, when several tasks grade one function
 
 
 E1, E2, E3, E4 = "01_hsv_segmentation", "02_centroid", "03_p_control_analysis", "04_closed_loop_sim"
+E8 = "08_engineering"
+
+
+def _solution_class(lesson, name, old, new):
+    """The solution's cell from ``class name`` on, with ``old`` -> ``new`` in it.
+
+    The rest of the cell comes too (exercise 08's given ``drive``), so that what uses the class is
+    defined again next to the wrong one.
+    """
+    cell = next(c for c in solution_cells(lesson) if f"class {name}" in c)
+    source = cell[cell.index(f"class {name}") :]
+    assert old in source, old
+    return source.replace(old, new)
+
 
 _HSV = """def bgr_to_hsv(b, g, r):
     v = max(b, g, r)
@@ -124,6 +154,18 @@ MISTAKES = [
 """,
     ),
     Mistake(
+        "red_mask_second_range_from_170",
+        E1,
+        "red_mask",
+        "review of exercise 01 (passed the self-check)",
+        """def red_mask(bgr):
+    hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+    low = cv2.inRange(hsv, np.array(LOWER1, np.uint8), np.array(UPPER1, np.uint8))
+    high = cv2.inRange(hsv, np.array((170, 100, 100), np.uint8), np.array(UPPER2, np.uint8))
+    return cv2.bitwise_or(low, high)
+""",
+    ),
+    Mistake(
         "clean_close_then_open",
         E1,
         "clean",
@@ -169,6 +211,27 @@ MISTAKES = [
     ),
     Mistake(
         "blob_whole_mask_moments", E2, "largest_blob_centroid", "new", _BLOB.format(which="mask")
+    ),
+    Mistake(
+        "blob_without_m00_guard",
+        E2,
+        "largest_blob_centroid",
+        "review of exercise 02 (passed the self-check)",
+        _BLOB.format(which="max(contours, key=cv2.contourArea)").replace(
+            """    if moments["m00"] == 0:
+        return None
+""",
+            "",
+        ),
+    ),
+    Mistake(
+        "detect_first_contour",
+        E2,
+        "detect",
+        "review of exercise 02 (full marks from the grader)",
+        _DETECT.format(
+            mask="vision.clean_mask(vision.hsv_mask(bgr))", area="cv2.contourArea(largest)"
+        ).replace("largest = max(contours, key=cv2.contourArea)", "largest = contours[0]"),
     ),
     Mistake(
         "detect_without_clean_mask",
@@ -262,6 +325,15 @@ MISTAKES = [
 """,
     ),
     Mistake(
+        "choose_kp_ignores_its_margin",
+        E3,
+        "choose_kp",
+        "review of exercise 03 (passed the self-check, full marks from the grader)",
+        """def choose_kp(fx, delay, min_phase_margin_deg=60.0):
+    return math.radians(90.0 - 60.0) / delay / fx
+""",
+    ),
+    Mistake(
         "wheels_full_track",
         E4,
         "wheel_speeds",
@@ -298,6 +370,20 @@ MISTAKES = [
         "new",
         _STOP.format(lost="Twist(linear_x=0.0, angular_z=0.5 * self.last_side)", close="None"),
     ),
+    Mistake(
+        "watchdog_stale_at_the_timeout",
+        E8,
+        "drive",
+        "review of exercise 08 (passed the self-check, full marks from the grader)",
+        _solution_class(
+            E8,
+            "SafetyLayer",
+            "t - self.last_command > self.timeout",
+            "t - self.last_command >= self.timeout",
+        ),
+        check="selfcheck08.check_watchdog",
+        task="08.watchdog",
+    ),
 ]
 """Every mistake; names are unique."""
 
@@ -325,24 +411,19 @@ WORDS = {
     "twist_half_track": "differs from the kinematics by more than 1e-9",
     "stop_never_searches": "within 0.35 m was asked",
     "stop_by_publishing_nothing": "pushed the ball",
+    "red_mask_second_range_from_170": "pixels differ from the reference mask",
+    "blob_without_m00_guard": "ZeroDivisionError",
+    "detect_first_contour": "centroid off by more than 1 px in at least one coordinate",
+    "choose_kp_ignores_its_margin": "a faster gain still keeps 45 degrees",
+    "watchdog_stale_at_the_timeout": "stale means *more than* the timeout",
 }
 """What the self-check prints about each mistake: the words of the grader's reason for it."""
-FIRST_CASE_FAILS_OTHERWISE = {"blob_whole_mask_moments", "detect_without_clean_mask"}
+FIRST_CASE_FAILS_OTHERWISE = {
+    "blob_whole_mask_moments",
+    "detect_without_clean_mask",
+    "watchdog_stale_at_the_timeout",  # the grader names no rule for a differing step
+}
 """Mistakes whose first failed hidden case fails for another reason than ``WORDS`` says."""
-
-
-def solution_cells(lesson):
-    """The solution's code cells that define things (imports, functions), markers removed."""
-    notebook = nbformat.read(str(ROOT / "solutions" / f"{lesson}.ipynb"), as_version=4)
-    cells = []
-    for cell in notebook.cells:
-        if cell.cell_type != "code" or cell.metadata.get("q1course", {}).get("selfcheck"):
-            continue
-        if "### BEGIN SOLUTION" in cell.source or cell.source.lstrip().startswith(
-            ("import", "from")
-        ):
-            cells.append(re.sub(r"(?m)^[ \t]*### (BEGIN|END) SOLUTION[ \t]*\n", "", cell.source))
-    return cells
 
 
 def defines(source, function):

@@ -27,6 +27,10 @@ NOTEBOOKS = {  # student -> mistakes in one notebook (one per task at most)
         "max_kp_without_fx",
     ],
     "never_searches": ["stop_never_searches"],
+    "second_range_from_170": ["red_mask_second_range_from_170"],
+    "first_contour_and_no_m00_guard": ["detect_first_contour", "blob_without_m00_guard"],
+    "choose_kp_ignores_its_margin": ["choose_kp_ignores_its_margin"],
+    "watchdog_stale_at_the_timeout": ["watchdog_stale_at_the_timeout"],
 }
 
 
@@ -37,7 +41,7 @@ def graded(tmp_path_factory):
     for student, names in NOTEBOOKS.items():
         mistakes = [_BY_NAME[name] for name in names]
         assert len({m.lesson for m in mistakes}) == 1 and len(
-            {m.function for m in mistakes}
+            {m.task or m.function for m in mistakes}
         ) == len(names)
         (submissions / student).mkdir(parents=True)
         lesson = mistakes[0].lesson
@@ -58,7 +62,10 @@ def test_each_mistake_loses_points_and_the_rest_keeps_full_marks(graded, student
     row, text = rows[student], feedback[student]
     mistakes = [_BY_NAME[name] for name in NOTEBOOKS[student]]
     for task in tasks_of(mistakes[0].lesson):
-        mistake = next((m for m in mistakes if m.function == task.function), None)
+        mistake = next(
+            (m for m in mistakes if (m.task == task.id if m.task else m.function == task.function)),
+            None,
+        )
         line = next(line for line in text.splitlines() if line.startswith(task.id))
         if mistake is None:
             assert float(row[task.id]) == task.points, line

@@ -6,7 +6,9 @@ in this process, as they would in the student's kernel.
 """
 
 import contextlib
+import importlib
 import io
+import math
 
 import pytest
 from _mistakes import MISTAKES, WORDS, solution_cells
@@ -15,6 +17,12 @@ from q1course.grading import selfcheck
 from q1course.grading.tasks import LESSONS, tasks_of
 
 _NAMESPACES = {}
+SELFCHECK_LESSONS = sorted(
+    lesson
+    for lesson in LESSONS
+    if all(hasattr(selfcheck, f"check_{t.function}") for t in tasks_of(lesson))
+)
+"""Lessons whose self-checks are ``selfcheck.check_<function>`` (exercises 05-08 have their own)."""
 
 
 def _namespace(lesson):
@@ -35,10 +43,14 @@ _CATCHING_START = {
 """The public start of the StopAtBall self-check that shows each mistake (the others take time)."""
 
 
-def _self_check(function_name, function, mistake=None):
+def _self_check(function_name, function, mistake=None, check=""):
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        if function_name == "StopAtBall":
+        if check:
+            module, name = check.split(".")
+            checker = getattr(importlib.import_module(f"q1course.grading.{module}"), name)
+            assert checker(function) is None
+        elif function_name == "StopAtBall":
             start = _CATCHING_START.get(mistake)
             assert start is None or start in selfcheck._PUBLIC_STARTS
             starts = selfcheck._PUBLIC_STARTS if start is None else (start,)
@@ -52,12 +64,15 @@ def _self_check(function_name, function, mistake=None):
 def test_the_self_check_catches_the_mistake_in_the_graders_words(mistake):
     namespace = _namespace(mistake.lesson)
     exec(mistake.source, namespace)  # noqa: S102
-    printed = _self_check(mistake.function, namespace[mistake.function], mistake.name)
-    assert "✗ not yet" in printed, printed
+    printed = _self_check(
+        mistake.function, namespace[mistake.function], mistake.name, mistake.check
+    )
+    failed = ("✗ not yet", "✗ fix the error first", "✗ some checks failed")
+    assert any(verdict in printed for verdict in failed), printed
     assert WORDS[mistake.name] in printed, printed
 
 
-@pytest.mark.parametrize("lesson", sorted(LESSONS))
+@pytest.mark.parametrize("lesson", SELFCHECK_LESSONS)
 def test_the_solution_passes_every_self_check(lesson):
     namespace = _namespace(lesson)
     for task in tasks_of(lesson):
@@ -66,8 +81,10 @@ def test_the_solution_passes_every_self_check(lesson):
 
 
 def test_every_graded_task_has_a_mistake():
-    covered = {(m.lesson, m.function) for m in MISTAKES}
-    assert covered == {(lesson, t.function) for lesson in LESSONS for t in tasks_of(lesson)}
+    covered = {(m.lesson, m.function) for m in MISTAKES if m.lesson in SELFCHECK_LESSONS}
+    assert covered == {
+        (lesson, t.function) for lesson in SELFCHECK_LESSONS for t in tasks_of(lesson)
+    }
     assert len({m.name for m in MISTAKES}) == len(MISTAKES) and set(WORDS) == {
         m.name for m in MISTAKES
     }
@@ -79,3 +96,60 @@ def test_a_failed_expectation_prints_its_reason_and_a_crash_is_no_pass(capsys):
     printed = capsys.readouterr().out
     assert "NO\n            it is not one" in printed
     assert printed.count("✗ not yet") == 2 and "✓" not in printed
+
+
+def test_the_solution_passes_exercise_08s_stream_self_checks():
+    namespace = _namespace("08_engineering")
+    for name in ("check_clamp", "check_acceleration", "check_watchdog", "check_estop"):
+        printed = _self_check("drive", namespace["drive"], check=f"selfcheck08.{name}")
+        assert "✗" not in printed and "✓ all public checks passed" in printed, printed
+
+
+def test_a_rule_broken_late_in_the_stream_shows_its_step_without_the_expected_value():
+    mistake = next(m for m in MISTAKES if m.name == "watchdog_stale_at_the_timeout")
+    namespace = _namespace(mistake.lesson)
+    exec(mistake.source, namespace)  # noqa: S102
+    printed = _self_check("drive", namespace["drive"], check=mistake.check)
+    # step 13 is past the 8 outputs the "returned" line shows: its input and output are printed
+    assert (
+        "first broken at step 13 (t = 1.5 s): no command -> returned (0.1375, +0.0000)" in printed
+    )
+    assert "expected" not in printed.split("first broken at", 1)[1].splitlines()[0]
+
+
+def test_choose_kp_is_checked_at_a_margin_passed_to_it():
+    printed = _self_check("choose_kp", _namespace("03_p_control_analysis")["choose_kp"])
+    assert "min_phase_margin_deg=45" in printed and "✗" not in printed, printed
+
+
+def test_a_gain_far_too_large_gets_no_ok_for_being_the_fastest():
+    def fifty_seven_times(fx, delay, min_phase_margin_deg=60.0):
+        return 57 * math.radians(90.0 - min_phase_margin_deg) / delay / fx
+
+    printed = _self_check("choose_kp", fifty_seven_times)
+    lines = [line for line in printed.splitlines() if "the fastest gain that keeps" in line]
+    assert lines and all(line.rstrip().endswith("NO") for line in lines), printed
+    assert "✓" not in printed
+
+
+@pytest.mark.parametrize(
+    "check, answer",
+    [
+        ("pixel_to_bearing", "0.543961"),
+        ("max_stable_kp", "0.0742"),
+        ("heading_margins", "5.291"),
+        ("heading_margins", "74.8"),
+        ("heading_margins", "5.93"),
+        ("bgr_to_hsv", "hue 60"),
+    ],
+)
+def test_the_self_checks_do_not_print_the_numbers_asked_for(check, answer):
+    for lesson in SELFCHECK_LESSONS:
+        namespace = _namespace(lesson)
+        if check in namespace:
+            printed = _self_check(check, namespace[check])
+            # what came back is the student's own; the expectations must not give it away
+            expectations = [line for line in printed.splitlines() if "expected:" in line]
+            assert expectations and not any(answer in line for line in expectations), printed
+            return
+    raise AssertionError(f"no solution defines {check}")

@@ -82,20 +82,27 @@ def _check_limit(value, case):
 
 
 def _choice_cases():
-    return [Case(f"fx={fx} px, delay={delay} s", (fx, delay),
-                 analysis.recommended_kp(fx, delay, min_phase_margin_deg=PHASE_MARGIN_DEG))
-            for fx, delay in _data()["latencies"]]
+    """The default margin at every latency, then other margins passed as the third argument."""
+    cases = [Case(f"fx={fx} px, delay={delay} s", (fx, delay),
+                  analysis.recommended_kp(fx, delay, min_phase_margin_deg=PHASE_MARGIN_DEG))
+             for fx, delay in _data()["latencies"]]
+    cases += [Case(f"fx={fx} px, delay={delay} s, min_phase_margin_deg={margin:g}",
+                   (fx, delay, margin),
+                   analysis.recommended_kp(fx, delay, min_phase_margin_deg=margin))
+              for fx, delay, margin in _data()["other_margins"]]
+    return cases
 
 
 def _check_choice(value, case):
     kp = number(value)
     if kp is None or not kp > 0:
         return f"returned {describe(value)}; a positive gain in rad/s per pixel was expected"
-    fx, delay = case.args
-    if analysis.margins(kp, fx, delay).phase_margin_deg < PHASE_MARGIN_DEG - 0.1:
-        return f"this gain leaves less than {PHASE_MARGIN_DEG:g} degrees of phase margin"
+    fx, delay, *asked = case.args
+    margin = asked[0] if asked else PHASE_MARGIN_DEG
+    if analysis.margins(kp, fx, delay).phase_margin_deg < margin - 0.1:
+        return f"this gain leaves less than {margin:g} degrees of phase margin"
     if kp < 0.98 * case.expected:
-        return f"a faster gain still keeps {PHASE_MARGIN_DEG:g} degrees (more than 2 % higher)"
+        return f"a faster gain still keeps {margin:g} degrees (more than 2 % higher)"
     return None
 
 

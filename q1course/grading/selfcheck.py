@@ -40,6 +40,18 @@ _CABLE = {  # a small ball and a thin red cable whose contour is larger until th
     ],
 }
 _BLOBS = {"size": [120, 160], "density": 0.5, "blur": 5, "seed": 3}  # where order and size matter
+_EDGE_COLOURS = (
+    [[b, 0, 255] for b in range(60, 201, 10)]  # hues 173 down to 156, across range 2's lower end
+    + [[0, g, 255] for g in range(80, 101, 5)]  # hues 9 to 12, across range 1's upper end
+    + [[0, 0, 99], [0, 0, 100], [156, 156, 255], [155, 155, 255]]  # V and S at 99 and 100
+)
+_EDGES = {  # one 8 px wide strip per colour: the thresholds' edges, where an off-by-some bound shows
+    "size": [20, 8 * len(_EDGE_COLOURS)],
+    "background": [110, 110, 110],
+    "shapes": [
+        {"rect": [8 * i, 0, 8 * i + 7, 19], "bgr": bgr} for i, bgr in enumerate(_EDGE_COLOURS)
+    ],
+}
 
 
 def _describe(value):
@@ -118,6 +130,22 @@ def _ints(value):
     )
 
 
+def _like_opencv(b, g, r):
+    """A test: True if (h, s, v) is OpenCV's HSV of the pixel within one level (as the grader)."""
+    import cv2
+
+    expected = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0].tolist()
+
+    def test(value):
+        h, s, v = value
+        hue_gap = min(abs(h - expected[0]), 180 - abs(h - expected[0]))
+        if hue_gap <= 1 and abs(s - expected[1]) <= 1 and abs(v - expected[2]) <= 1:
+            return True
+        return "differs from OpenCV's HSV by more than one level"
+
+    return test
+
+
 def check_bgr_to_hsv(bgr_to_hsv):
     """Self-check for ``bgr_to_hsv(b, g, r) -> (h, s, v)`` in OpenCV's 8-bit units."""
     _run(
@@ -128,7 +156,12 @@ def check_bgr_to_hsv(bgr_to_hsv):
         [
             ("a tuple of 3 numbers", lambda v: len(v) == 3),
             ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
-            ("hue 60 (120 degrees halved), s 255, v 255", lambda v: tuple(v) == (60, 255, 255)),
+            (
+                "green's hue: between yellow's and cyan's, in halved degrees",
+                lambda v: 30 < v[0] < 90,
+            ),
+            ("s and v at full scale for a pure colour", lambda v: v[1] == v[2] == 255),
+            ("the same as OpenCV's cv2.cvtColor here (within one level)", _like_opencv(0, 255, 0)),
         ],
     )
     _run(
@@ -139,7 +172,10 @@ def check_bgr_to_hsv(bgr_to_hsv):
         [
             ("(h, s, v) are ints, like OpenCV's 8-bit HSV", _ints),
             ("hue in 0..179 and close to 179, not negative", lambda v: 165 <= v[0] <= 179),
-            ("v = max(b, g, r) = 220", lambda v: v[2] == 220),
+            (
+                "the same as OpenCV's cv2.cvtColor here (within one level)",
+                _like_opencv(80, 30, 220),
+            ),
         ],
     )
     _run(
@@ -161,7 +197,11 @@ def check_bgr_to_hsv(bgr_to_hsv):
         bgr_to_hsv,
         (128, 128, 128),
         [
-            ("saturation 0 (no colour) and v 128", lambda v: v[1] == 0 and v[2] == 128),
+            ("saturation 0 (no colour)", lambda v: v[1] == 0),
+            (
+                "the same as OpenCV's cv2.cvtColor here (within one level)",
+                _like_opencv(128, 128, 128),
+            ),
         ],
     )
 
@@ -182,6 +222,24 @@ def check_red_mask(red_mask):
             ("255 at the crimson disc's centre (wrap-around)", lambda m: m[60, 115] == 255),
             ("0 on the blue square and the grey floor", lambda m: m[105, 80] == 0 and m[5, 5] == 0),
             ("same pixels as q1course.vision.hsv_mask here", _same_mask(vision.hsv_mask(image))),
+        ],
+    )
+    edges = scenes.draw(_EDGES)
+    _run(
+        "red_mask on the thresholds' edges",
+        f"{_EDGES['size'][1]}x20 BGR image: {len(_EDGE_COLOURS)} strips, hues 156..173 and 9..12, "
+        "S and V at 99 and 100",
+        red_mask,
+        (edges,),
+        [
+            (
+                f"{edges.shape[:2]} uint8 mask of only 0 and 255",
+                lambda m: _is_mask(m, edges.shape[:2]),
+            ),
+            (
+                "same pixels as q1course.vision.hsv_mask here (inRange bounds are inclusive)",
+                _same_mask(vision.hsv_mask(edges)),
+            ),
         ],
     )
 
@@ -298,6 +356,17 @@ def check_largest_blob_centroid(largest_blob_centroid):
         (np.zeros((60, 80), np.uint8),),
         [("None", lambda v: v is None)],
     )
+    line = np.zeros((60, 80), np.uint8)
+    line[20, 10:50] = 255  # one pixel high: its contour encloses no area, so its m00 is 0
+    _run(
+        "largest_blob_centroid on a one-pixel-high line",
+        "(60, 80) mask: row 20, columns 10..49 set",
+        largest_blob_centroid,
+        (line,),
+        [
+            ("None: a contour of zero area has no centroid (m00 is 0)", lambda v: v is None),
+        ],
+    )
 
 
 def _matches(truth):
@@ -368,10 +437,26 @@ def check_pixel_to_bearing(pixel_to_bearing):
         (-0.5, 640, 480, 48.8),
         [
             ("positive (left is positive, like ROS yaw)", lambda v: v > 0),
+            ("more than fovy/2 (the image is wider than tall)", lambda v: v > math.radians(24.4)),
             (
-                f"half the horizontal field of view, {_HALF_FOV_640:.6f} rad",
+                "half the horizontal field of view (within 1e-6 rad of the closed form)",
                 lambda v: abs(v - _HALF_FOV_640) < 1e-6 or "angle is off by more than 1e-6 rad",
             ),
+        ],
+    )
+
+    def right_edge_mirrors_left(v):
+        left = pixel_to_bearing(-0.5, 640, 480, 48.8)
+        return abs(v + left) < 1e-9 or "not the left edge's angle with the sign flipped"
+
+    _run(
+        "pixel_to_bearing at the right edge",
+        "x=639.5, width=640, height=480, fovy_deg=48.8",
+        pixel_to_bearing,
+        (639.5, 640, 480, 48.8),
+        [
+            ("negative (right of centre)", lambda v: v < 0),
+            ("the left edge's angle with the sign flipped (symmetric)", right_edge_mirrors_left),
         ],
     )
 
@@ -444,7 +529,7 @@ def _numbers(value, count):
 def check_heading_margins(heading_margins):
     """Self-check for ``heading_margins(kp, fx, delay) -> (pm_deg, crossover_rad_s, gm)``."""
     k, tau = 0.01 * 529.08, 0.05
-    pm, gm = 90 - math.degrees(k * tau), math.pi / (2 * k * tau)
+    pm, gm = 90 - math.degrees(k * tau), math.pi / (2 * k * tau)  # the closed forms, not printed
     _run(
         "heading_margins of the article's gain at 50 ms",
         "kp=0.01 rad/s/px, fx=529.08 px, delay=0.05 s",
@@ -453,20 +538,36 @@ def check_heading_margins(heading_margins):
         [
             ("a tuple of 3 numbers", lambda v: _numbers(v, 3)),
             (
-                f"crossover = K = kp * fx = {k:.3f} rad/s (within 1 %)",
+                "crossover at the loop gain K = kp * fx (within 1 %)",
                 lambda v: abs(v[1] - k) < 0.01 * k or "crossover frequency off by more than 1 %",
             ),
             (
-                f"phase margin = 90 - K*tau*180/pi = {pm:.2f} deg (within 0.5)",
+                "phase margin in degrees, within 0.5 of the closed form",
                 lambda v: abs(v[0] - pm) < 0.5 or "phase margin off by more than 0.5 degree",
             ),
             (
-                f"gain margin = pi / (2*K*tau) = {gm:.3f} (a factor, within 1 %)",
+                "gain margin a factor above 1 (stable), within 1 % of the closed form",
                 lambda v: (
                     abs(v[2] - gm) < 0.01 * gm
                     or "gain margin off by more than 1 % (a factor, not dB)"
                 ),
             ),
+        ],
+    )
+
+    def halved_gain_margin(v):
+        first = heading_margins(0.01, 529.08, 0.05)[2]
+        return abs(v[2] - first / 2) < 0.01 * first / 2 or "gain margin off by more than 1 %"
+
+    _run(
+        "heading_margins of the same gain at twice the latency",
+        "kp=0.01 rad/s/px, fx=529.08 px, delay=0.1 s",
+        heading_margins,
+        (0.01, 529.08, 0.1),
+        [
+            ("the same crossover as at 50 ms (within 1 %)", lambda v: abs(v[1] - k) < 0.01 * k),
+            ("less phase margin than at 50 ms", lambda v: v[0] < pm - 1),
+            ("half the gain margin at 50 ms (within 1 %)", halved_gain_margin),
         ],
     )
 
@@ -478,7 +579,7 @@ def _gain(value):
 def check_max_stable_kp(max_stable_kp):
     """Self-check for ``max_stable_kp(fx, delay) -> kp`` (rad/s per pixel)."""
     for fx, tau in [(529.08, 0.04), (264.54, 0.08)]:
-        limit = math.pi / (2 * fx * tau)
+        limit = math.pi / (2 * fx * tau)  # the closed form, not printed
         _run(
             f"max_stable_kp at {tau * 1000:.0f} ms",
             f"fx={fx} px, delay={tau} s",
@@ -487,39 +588,78 @@ def check_max_stable_kp(max_stable_kp):
             [
                 ("a positive finite gain in rad/s per pixel (float)", _gain),
                 (
-                    f"where K*tau = kp*fx*tau reaches pi/2: kp = {limit:.5f} (within 1 %)",
+                    "larger than the article's 0.01 at this short latency",
+                    lambda v: v > 0.01,
+                ),
+                (
+                    "within 1 % of the closed-form limit (gain margin 1)",
                     lambda v, limit=limit: abs(v - limit) < 0.01 * limit or "off by more than 1 %",
                 ),
             ],
         )
 
+    def halves(v):
+        first = max_stable_kp(529.08, 0.04)
+        return abs(v - first / 2) < 0.01 * first / 2 or "off by more than 1 %"
+
+    _run(
+        "max_stable_kp at twice the latency",
+        "fx=529.08 px, delay=0.08 s",
+        max_stable_kp,
+        (529.08, 0.08),
+        [("half the limit at 40 ms (within 1 %)", halves)],
+    )
+
+
+def _fastest_within_2_percent(fastest, margin):
+    """A test: True if a gain is within 2 % of ``fastest``, else which way it is off."""
+
+    def test(kp):
+        if kp < 0.98 * fastest:
+            return f"a faster gain still keeps {margin:g} degrees (more than 2 % higher)"
+        if kp > 1.02 * fastest:
+            return f"this gain leaves less than {margin:g} degrees of phase margin"
+        return True
+
+    return test
+
 
 def check_choose_kp(choose_kp, min_phase_margin_deg=60.0):
-    """Self-check for ``choose_kp(fx, delay) -> kp``: the fastest with 60 degrees of margin."""
-    for fx, tau in [(529.08, 0.05), (264.54, 0.12)]:
-        fastest = math.radians(90 - min_phase_margin_deg) / (fx * tau)
+    """Self-check for ``choose_kp(fx, delay, min_phase_margin_deg=60.0) -> kp``.
+
+    The fastest gain with the default 60 degrees of margin, then with another margin passed.
+    """
+    runs = [(529.08, 0.05, None), (264.54, 0.12, None), (529.08, 0.1, 45.0), (400.0, 0.08, 70.0)]
+    for fx, tau, asked in runs:
+        margin = min_phase_margin_deg if asked is None else asked
+        fastest = math.radians(90 - margin) / (fx * tau)  # the closed form, not printed
+        given = f"fx={fx} px, delay={tau} s"
+        if asked is None:
+            title, args, call = f"choose_kp at {tau * 1000:.0f} ms", (fx, tau), choose_kp
+        else:
+            title, args = f"choose_kp at {tau * 1000:.0f} ms asked for {asked:g} degrees", (fx, tau)
+            given += f", min_phase_margin_deg={asked:g}"
+
+            def call(fx, tau, asked=asked):
+                return choose_kp(fx, tau, min_phase_margin_deg=asked)
+
         _run(
-            f"choose_kp at {tau * 1000:.0f} ms",
-            f"fx={fx} px, delay={tau} s",
-            choose_kp,
-            (fx, tau),
+            title,
+            given,
+            call,
+            args,
             [
                 ("a positive finite gain in rad/s per pixel (float)", _gain),
                 (
-                    f"phase margin 90 - kp*fx*tau*180/pi at least {min_phase_margin_deg:g} deg",
-                    lambda v, fx=fx, tau=tau: (
-                        90 - math.degrees(v * fx * tau) >= min_phase_margin_deg - 0.1
-                        or f"this gain leaves less than {min_phase_margin_deg:g} degrees of phase "
-                        "margin"
+                    f"phase margin 90 - kp*fx*tau*180/pi at least {margin:g} deg",
+                    lambda v, fx=fx, tau=tau, margin=margin: (
+                        90 - math.degrees(v * fx * tau) >= margin - 0.1
+                        or f"this gain leaves less than {margin:g} degrees of phase margin"
                     ),
                 ),
                 (
-                    "the fastest such gain (within 2 %)",
-                    lambda v, fastest=fastest: (
-                        v >= 0.98 * fastest
-                        or f"a faster gain still keeps {min_phase_margin_deg:g} degrees (more than "
-                        "2 % higher)"
-                    ),
+                    f"the fastest gain that keeps {margin:g} deg (within 2 %)",
+                    _fastest_within_2_percent(fastest, margin),
                 ),
             ],
         )
