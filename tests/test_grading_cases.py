@@ -11,8 +11,16 @@ cleaning mistakes the issue names.
 
 import csv
 
+import nbformat
 import pytest
-from _mistakes import FIRST_CASE_FAILS_OTHERWISE, MISTAKES, WORDS, with_mistakes, write_notebook
+from _mistakes import (
+    FIRST_CASE_FAILS_OTHERWISE,
+    MISTAKES,
+    ROOT,
+    WORDS,
+    with_mistakes,
+    write_notebook,
+)
 
 from q1course.grading import batch
 from q1course.grading.tasks import tasks_of
@@ -48,6 +56,15 @@ def graded(tmp_path_factory):
         write_notebook(
             submissions / student / f"{lesson}.ipynb", lesson, with_mistakes(lesson, mistakes)
         )
+    # exercise 08's layer built on the reference: its feedback must name the student's class
+    notebook = nbformat.read(str(ROOT / "solutions" / "08_engineering.ipynb"), as_version=4)
+    cell = next(c for c in notebook.cells if "class SafetyLayer:" in c.source)
+    cell.source = cell.source.replace(
+        "class SafetyLayer:\n",
+        "import q1course.safety\n\n\nclass SafetyLayer(q1course.safety.SafetyLayer):\n",
+    )
+    (submissions / "subclasses_the_reference").mkdir()
+    nbformat.write(notebook, str(submissions / "subclasses_the_reference" / "08_engineering.ipynb"))
     out = root / "gradebook.csv"
     assert batch.main([str(submissions), "--out", str(out), "--jobs", "2"]) == 0
     with open(out, newline="") as handle:
@@ -102,3 +119,15 @@ def test_the_hidden_cases_hold_a_hue_that_rounds_to_180_and_the_exact_speed_swit
     assert next(c.expected[0] for c in hsv.cases() if c.args == (2, 0, 230)) == 0
     command = next(t for t in tasks_of("03_p_control_analysis") if t.function == "article_command")
     assert any(abs(320 - case.args[0]) == 30 for case in command.cases())
+
+
+def test_a_layer_built_on_the_reference_is_named_not_the_given_drive(graded):
+    rows, feedback = graded
+    for task in tasks_of("08_engineering"):
+        line = next(
+            line
+            for line in feedback["subclasses_the_reference"].splitlines()
+            if line.startswith(task.id)
+        )
+        assert float(rows["subclasses_the_reference"][task.id]) == 0, line
+        assert "`SafetyLayer` uses q1course.safety.SafetyLayer" in line and "`drive`" not in line

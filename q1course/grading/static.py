@@ -244,3 +244,19 @@ def uses_of(name, forbidden, report):
                 if any(_is_ours(module) for module in report.star_imports):
                     found.add(f"{node.id} (star import)")
     return sorted(found)
+
+
+def classes_using(name, forbidden, report):
+    """The notebook's own classes that ``name`` reaches and that use a forbidden path themselves.
+
+    Feedback names them instead of ``name`` when ``name`` is given code around the student's class
+    (exercise 08's ``drive`` builds the student's ``SafetyLayer``).
+    """
+    closure = _closure(name, report)
+    return sorted(
+        other
+        for other, statements in report.top_level.items()
+        if other != name
+        and any(isinstance(s, ast.ClassDef) and any(s is c for c in closure) for s in statements)
+        and uses_of(other, forbidden, report)
+    )

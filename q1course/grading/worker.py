@@ -117,8 +117,11 @@ def grade_notebook(
             for task in tasks:
                 used = static.uses_of(task.function, task.forbidden, report)
                 if used:
-                    reason = f"`{task.function}` calls {', '.join(used)}, which is what it should "
-                    reason += "implement"
+                    # name the student's own class when the graded function is given code around it
+                    owners = static.classes_using(task.function, task.forbidden, report)
+                    subject = ", ".join(f"`{n}`" for n in owners) or f"`{task.function}`"
+                    reason = f"{subject} {'uses' if owners else 'calls'} {', '.join(used)}, "
+                    reason += "which is what it should implement"
                     results[task.id] = {"points": 0, "max": task.points, "reason": reason}
                 else:
                     to_run.append(task)
