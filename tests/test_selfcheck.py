@@ -8,6 +8,7 @@ in this process, as they would in the student's kernel.
 import contextlib
 import importlib
 import io
+import linecache
 import math
 
 import pytest
@@ -25,13 +26,20 @@ SELFCHECK_LESSONS = sorted(
 """Lessons whose self-checks are ``selfcheck.check_<function>`` (exercises 05-08 have their own)."""
 
 
+def _run_cell(source, namespace, name):
+    """Run ``source`` as a notebook cell does: ``inspect.getsource`` finds its definitions."""
+    filename = f"<cell {name}>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    exec(compile(source, filename, "exec"), namespace)  # noqa: S102 - the course's own code
+
+
 def _namespace(lesson):
     """The solution's definitions of ``lesson`` (a fresh copy each call), run once."""
     if lesson not in _NAMESPACES:
-        namespace = {}
+        namespace = {"__name__": "__main__"}
         with contextlib.redirect_stdout(io.StringIO()):  # the set-up cells print
-            for cell in solution_cells(lesson):
-                exec(cell, namespace)  # noqa: S102 - the course's own solution code
+            for index, cell in enumerate(solution_cells(lesson)):
+                _run_cell(cell, namespace, f"{lesson} {index}")
         _NAMESPACES[lesson] = namespace
     return dict(_NAMESPACES[lesson])
 
@@ -78,6 +86,7 @@ def test_the_solution_passes_every_self_check(lesson):
     for task in tasks_of(lesson):
         printed = _self_check(task.function, namespace[task.function])
         assert "✗" not in printed and "✓ passes the self-check" in printed, printed
+        assert "⚠" not in printed, printed  # the solution's own code is what the lint reads too
 
 
 def test_every_graded_task_has_a_mistake():
@@ -103,6 +112,7 @@ def test_the_solution_passes_exercise_08s_stream_self_checks():
     for name in ("check_clamp", "check_acceleration", "check_watchdog", "check_estop"):
         printed = _self_check("drive", namespace["drive"], check=f"selfcheck08.{name}")
         assert "✗" not in printed and "✓ all public checks passed" in printed, printed
+        assert "⚠" not in printed, printed
 
 
 def test_a_rule_broken_late_in_the_stream_shows_its_step_without_the_expected_value():
@@ -153,3 +163,58 @@ def test_the_self_checks_do_not_print_the_numbers_asked_for(check, answer):
             assert expectations and not any(answer in line for line in expectations), printed
             return
     raise AssertionError(f"no solution defines {check}")
+
+
+@pytest.mark.parametrize(
+    "lesson, function, source, used",
+    [
+        (
+            "01_hsv_segmentation",
+            "red_mask",
+            "from q1course import vision\n\n\n"
+            "def red_mask(bgr):\n    return vision.hsv_mask(bgr)\n",
+            "q1course.vision.hsv_mask",
+        ),
+        (
+            "01_hsv_segmentation",
+            "bgr_to_hsv",
+            "def bgr_to_hsv(b, g, r):\n"
+            "    hsv = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)\n"
+            "    return tuple(int(x) for x in hsv[0, 0])\n",
+            "cv2.cvtColor",
+        ),
+        (
+            "03_p_control_analysis",
+            "max_stable_kp",
+            "from q1course import analysis\n\n\ndef _limit(fx, delay):\n"
+            "    return analysis.max_stable_kp(fx, delay)\n\n\n"
+            "def max_stable_kp(fx, delay):\n    return _limit(fx, delay)\n",
+            "q1course.analysis.max_stable_kp",
+        ),
+    ],
+)
+def test_a_forbidden_implementation_passes_but_is_warned_about_as_the_grader_lints(
+    lesson, function, source, used
+):
+    namespace = _namespace(lesson)
+    _run_cell(source, namespace, f"forbidden {function}")
+    printed = _self_check(function, namespace[function])
+    assert "✓ passes the self-check" in printed, printed
+    warning = f"⚠ the grader will not count this: `{function}` calls {used}"
+    assert warning in printed, printed
+
+
+def test_a_layer_built_on_the_reference_is_warned_about_by_its_class_name():
+    namespace = _namespace("08_engineering")
+    cell = next(c for c in solution_cells("08_engineering") if "class SafetyLayer:" in c)
+    source = cell.replace(
+        "class SafetyLayer:\n",
+        "import q1course.safety\n\n\nclass SafetyLayer(q1course.safety.SafetyLayer):\n",
+    )
+    _run_cell(source, namespace, "subclassed SafetyLayer")
+    printed = _self_check("drive", namespace["drive"], check="selfcheck08.check_clamp")
+    assert "✓ all public checks passed" in printed, printed
+    assert (
+        "⚠ the grader will not count this: `SafetyLayer` uses q1course.safety.SafetyLayer"
+        in printed
+    ), printed

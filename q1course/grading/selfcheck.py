@@ -9,7 +9,11 @@ raises: an exception from the student's function, including the exercise's
 result). Passing the self-checks is a good sign, not a grade: the grader's cases are different.
 """
 
+import functools
+import inspect
+import linecache
 import math
+import types
 
 import numpy as np
 
@@ -103,6 +107,79 @@ def _run(title, given, function, args, checks):
     print("  ✓ passes the self-check" if ok else "  ✗ not yet")
 
 
+def _cell_of(definition):
+    """The whole source of the cell (or file) defining ``definition``, or None if there is none."""
+    try:
+        filename = inspect.getsourcefile(definition)
+    except TypeError:
+        return None
+    lines = linecache.getlines(filename) if filename else []
+    return "".join(lines) or None
+
+
+def _forbidden_uses(function):
+    """What the grader's lint finds in ``function``: ``(its own classes involved, paths)``.
+
+    The lint (:mod:`.static`) reads source as it reads a notebook: the cells that define
+    ``function`` and the notebook's other functions (whole cells, so a class beside them comes
+    too), with one import line for every module and imported name of the notebook's globals.
+    Without the function's source there is nothing to read, and nothing is said.
+    """
+    import nbformat
+
+    from . import static
+    from .tasks import LESSONS, tasks_of
+
+    name = getattr(function, "__name__", "")
+    forbidden = next(
+        (t.forbidden for lesson in sorted(LESSONS) for t in tasks_of(lesson) if t.function == name),
+        (),
+    )
+    own = _cell_of(function)
+    if not forbidden or own is None:
+        return [], []
+    cells, imports = {own}, []
+    for other, value in function.__globals__.items():
+        if other.startswith("__") or value is function:
+            continue
+        if isinstance(value, types.ModuleType):
+            imports.append(f"import {value.__name__} as {other}")
+            continue
+        module, qualname = getattr(value, "__module__", None), getattr(value, "__qualname__", "")
+        if not callable(value) or not module or not qualname.isidentifier():
+            continue
+        if module == function.__module__:  # the notebook's own definition: read its cell
+            cell = _cell_of(value) if isinstance(value, types.FunctionType) else None
+            cells.update([cell] if cell else [])
+        else:
+            imports.append(f"from {module} import {qualname} as {other}")
+    notebook = nbformat.v4.new_notebook()
+    notebook.cells = [nbformat.v4.new_code_cell(c) for c in ["\n".join(imports), *sorted(cells)]]
+    report = static.analyse(notebook)
+    used = static.uses_of(name, forbidden, report)
+    return (static.classes_using(name, forbidden, report) if used else []), used
+
+
+def _linted(check):
+    """Run ``check``, then warn if the grader's lint would give the checked function no points."""
+
+    @functools.wraps(check)
+    def run(function, *args, **kwargs):
+        check(function, *args, **kwargs)
+        try:
+            owners, used = _forbidden_uses(function)
+        except Exception:  # noqa: BLE001 - the warning is a courtesy: never break the check
+            owners, used = [], []
+        if used:
+            subject = ", ".join(f"`{n}`" for n in owners) or f"`{function.__name__}`"
+            print(
+                f"  ⚠ the grader will not count this: {subject} {'uses' if owners else 'calls'} "
+                f"{', '.join(used)}, which is what it should implement"
+            )
+
+    return run
+
+
 def _is_mask(value, shape):
     return (
         isinstance(value, np.ndarray)
@@ -146,6 +223,7 @@ def _like_opencv(b, g, r):
     return test
 
 
+@_linted
 def check_bgr_to_hsv(bgr_to_hsv):
     """Self-check for ``bgr_to_hsv(b, g, r) -> (h, s, v)`` in OpenCV's 8-bit units."""
     _run(
@@ -206,6 +284,7 @@ def check_bgr_to_hsv(bgr_to_hsv):
     )
 
 
+@_linted
 def check_red_mask(red_mask):
     """Self-check for ``red_mask(bgr) -> (H, W) uint8`` of 0/255."""
     from q1course import vision
@@ -244,6 +323,7 @@ def check_red_mask(red_mask):
     )
 
 
+@_linted
 def check_clean(clean):
     """Self-check for ``clean(mask) -> mask`` (open, then close, 5x5)."""
     from q1course import vision
@@ -301,6 +381,7 @@ def _near(point, tolerance, what="(x, y)"):
     return test
 
 
+@_linted
 def check_moments_centroid(moments_centroid):
     """Self-check for ``moments_centroid(mask) -> (x, y)`` or None."""
     mask = np.zeros((60, 80), np.uint8)
@@ -324,6 +405,7 @@ def check_moments_centroid(moments_centroid):
     )
 
 
+@_linted
 def check_largest_blob_centroid(largest_blob_centroid):
     """Self-check for ``largest_blob_centroid(mask) -> (cx, cy)`` or None."""
     below = np.zeros((60, 80), np.uint8)
@@ -382,6 +464,7 @@ def _matches(truth):
     return test
 
 
+@_linted
 def check_detect(detect):
     """Self-check for ``detect(bgr) -> vision.Target`` or None."""
     from q1course import vision
@@ -418,6 +501,7 @@ _HALF_FOV_640 = math.atan(320 / (240 / math.tan(math.radians(48.8) / 2)))
 """Half the horizontal field of view (rad) of a 640 x 480 camera with fovy 48.8 degrees."""
 
 
+@_linted
 def check_pixel_to_bearing(pixel_to_bearing):
     """Self-check for ``pixel_to_bearing(x, width, height, fovy_deg) -> radians``."""
     _run(
@@ -479,6 +563,7 @@ def _linear(expected):
     )
 
 
+@_linted
 def check_article_command(article_command):
     """Self-check for ``article_command(target_x) -> controller.Twist``."""
     _run(
@@ -526,6 +611,7 @@ def _numbers(value, count):
     )
 
 
+@_linted
 def check_heading_margins(heading_margins):
     """Self-check for ``heading_margins(kp, fx, delay) -> (pm_deg, crossover_rad_s, gm)``."""
     k, tau = 0.01 * 529.08, 0.05
@@ -576,6 +662,7 @@ def _gain(value):
     return isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0
 
 
+@_linted
 def check_max_stable_kp(max_stable_kp):
     """Self-check for ``max_stable_kp(fx, delay) -> kp`` (rad/s per pixel)."""
     for fx, tau in [(529.08, 0.04), (264.54, 0.08)]:
@@ -624,6 +711,7 @@ def _fastest_within_2_percent(fastest, margin):
     return test
 
 
+@_linted
 def check_choose_kp(choose_kp, min_phase_margin_deg=60.0):
     """Self-check for ``choose_kp(fx, delay, min_phase_margin_deg=60.0) -> kp``.
 
@@ -672,6 +760,7 @@ def _kinematics(expected):
     )
 
 
+@_linted
 def check_wheel_speeds(wheel_speeds):
     """Self-check for ``wheel_speeds(linear_x, angular_z, r, b) -> (left, right)`` in rad/s."""
     _run(
@@ -696,6 +785,7 @@ def check_wheel_speeds(wheel_speeds):
     )
 
 
+@_linted
 def check_body_twist(body_twist):
     """Self-check for ``body_twist(left, right, r, b) -> (linear_x, angular_z)`` (m/s, rad/s)."""
     _run(
@@ -727,6 +817,7 @@ _DURATION_S = {"behind": 15.0}
 """Seconds per run: 10 with the ball in view at the start, longer when it must be found first."""
 
 
+@_linted
 def check_stop_at_ball(controller_class, starts=_PUBLIC_STARTS):
     """Self-check for ``StopAtBall``: public simulated runs at 320 x 240, 15 Hz, judged by the rule.
 

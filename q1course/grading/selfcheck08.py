@@ -11,6 +11,8 @@ import math
 
 from q1course.controller import Twist
 
+from .selfcheck import _linted
+
 _SETTINGS = {
     "max_linear": 0.2,
     "max_angular": 1.0,
@@ -111,6 +113,7 @@ def _bounded(settings):
     return rule
 
 
+@_linted
 def check_clamp(drive):
     """Commands far beyond the limits, with ramps fast enough to reach them in one step."""
     settings = dict(_SETTINGS, max_linear_accel=100.0, max_angular_accel=100.0)
@@ -145,6 +148,7 @@ def check_clamp(drive):
     )
 
 
+@_linted
 def check_acceleration(drive):
     """From rest to full speed, then a reversal, at 10 frames per second."""
     events = _steps([0.1 * k for k in range(12)], [(0.2, 1.0)] * 7 + [(0.2, -1.0)] * 5)
@@ -172,6 +176,7 @@ def check_acceleration(drive):
     )
 
 
+@_linted
 def check_watchdog(drive):
     """Commands, a short gap, commands, then none at all; one step exactly at the timeout.
 
@@ -213,6 +218,7 @@ def check_watchdog(drive):
     )
 
 
+@_linted
 def check_estop(drive):
     """An e-stop while driving, commands that keep coming, then a reset."""
     go = (0.2, 0.0)
@@ -246,6 +252,7 @@ def check_estop(drive):
     )
 
 
+@_linted
 def check_in_the_loop(drive):
     """A short run in the simulator: the detector dies after 1.5 s; does the robot stop?"""
     from q1course import faults, loop, sim
