@@ -665,8 +665,9 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
         assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
     assert PHASE_MARGIN_DEG == 60.0  # the course's design rule (lesson 03b); pi / 6 below is its closed form
     for case in tasks["03.choose_kp"].cases():
-        fx, tau = case.args
-        assert case.expected == pytest.approx(math.pi / (6 * tau * fx), rel=2e-3)
+        fx, tau, *asked = case.args  # the margin asked for, when a case passes one
+        margin = math.radians(90 - (asked[0] if asked else PHASE_MARGIN_DEG))
+        assert case.expected == pytest.approx(margin / (tau * fx), rel=2e-3)
     for case in tasks["04.wheel_speeds"].cases():
         v, w, r, b = case.args
         assert case.expected == pytest.approx(((v - w * b / 2) / r, (v + w * b / 2) / r))
