@@ -81,10 +81,12 @@ def _grade_everything(root):
     course, tight = root / "course", root / "fixtures"
     course.mkdir()
     tight.mkdir()
-    (course / "solution").symlink_to(ROOT / "solutions")
-    (course / "exercise").symlink_to(ROOT / "exercises")
+    # Copies, not links: the batch refuses symbolic links in a submissions folder.
+    skip = shutil.ignore_patterns(".ipynb_checkpoints")
+    shutil.copytree(ROOT / "solutions", course / "solution", ignore=skip)
+    shutil.copytree(ROOT / "exercises", course / "exercise", ignore=skip)
     for folder in sorted((FIXTURES / "submissions").iterdir()):
-        ((tight if "loop" in folder.name else course) / folder.name).symlink_to(folder)
+        shutil.copytree(folder, (tight if "loop" in folder.name else course) / folder.name)
     out = str(root / "gradebook.csv")
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
@@ -273,6 +275,107 @@ def test_submissions_are_found_by_folder_or_file_and_matched_by_metadata_or_name
     }
     assert students["bob"] == {}
     assert set(unplaced) == {tmp_path / "ann" / "notes.ipynb", tmp_path / "bob.ipynb"}
+
+
+def _fifo_and_links(root, victim):
+    """A submissions folder where mallory, eve and spy link to what is not theirs."""
+    (root / "victim.ipynb").write_bytes(victim)
+    (root / "mallory").mkdir()
+    (root / "mallory" / "01_hsv_segmentation.ipynb").symlink_to("../victim.ipynb")
+    (root / "mallory" / "02_centroid.ipynb").symlink_to(root.parent / "secret")
+    os.mkfifo(root / "mallory" / "03_p_control_analysis.ipynb")
+    (root.parent / "private-cases").mkdir()
+    (root / "eve").symlink_to(root.parent / "private-cases")
+    (root / "spy").symlink_to(".")
+    os.mkfifo(root / "fifo.ipynb")
+    (root.parent / "secret").write_text("TOP SECRET instructor key")
+
+
+def test_links_fifos_and_devices_in_the_submissions_are_never_followed(tmp_path):
+    root = tmp_path / "subs"
+    root.mkdir()
+    victim = nbformat.writes(nbformat.v4.new_notebook()).encode()
+    _fifo_and_links(root, victim)
+    refused = []
+    students, unplaced = batch.discover(root, refused)  # returns: the FIFOs are never opened
+    assert sorted(students) == ["mallory", "victim"] and students["mallory"] == {}
+    assert {p.name for p, _ in refused} == {
+        "01_hsv_segmentation.ipynb",
+        "02_centroid.ipynb",
+        "03_p_control_analysis.ipynb",
+        "eve",
+        "spy",
+        "fifo.ipynb",
+    }
+    with pytest.raises(batch.NotAFile):
+        batch.read_submitted(root / "mallory" / "02_centroid.ipynb")
+    with pytest.raises(batch.NotAFile):
+        batch.read_submitted(root / "mallory" / "03_p_control_analysis.ipynb")
+    with pytest.raises(batch.NotAFile, match="larger"):
+        batch.read_submitted(root / "victim.ipynb", limit=10)
+
+
+def test_the_worker_reads_no_link_and_quotes_nothing_of_a_file(tmp_path):
+    from q1course.grading import worker
+
+    (tmp_path / "secret").write_text("TOP SECRET instructor key")
+    (tmp_path / "link.ipynb").symlink_to(tmp_path / "secret")
+    (tmp_path / "notjson.ipynb").write_text("TOP SECRET instructor key")
+    for name in ("link.ipynb", "notjson.ipynb"):
+        result = worker.grade_notebook(tmp_path / name, "02_centroid", jail=False)
+        reasons = {t["reason"] for t in result["tasks"].values()}
+        assert all(t["points"] == 0 for t in result["tasks"].values())
+        assert len(reasons) == 1 and "SECRET" not in reasons.pop()
+    folder, work = tmp_path / "student", tmp_path / "work"
+    folder.mkdir()
+    work.mkdir()
+    (folder / "data.csv").write_text("1,2\n")
+    (folder / "key").symlink_to(tmp_path / "secret")
+    (folder / "others").symlink_to(tmp_path)
+    os.mkfifo(folder / "pipe")
+    worker._working_copy(folder, work, [])
+    assert sorted(p.name for p in work.rglob("*")) == ["data.csv"]
+
+
+def test_two_entries_of_one_student_stop_the_batch_naming_both(tmp_path):
+    (tmp_path / "victim").mkdir()
+    (tmp_path / "victim" / "01_hsv_segmentation.ipynb").write_text("{}")
+    (tmp_path / "victim.ipynb").write_text("{}")
+    with pytest.raises(ValueError, match=r"victim and .*victim\.ipynb"):
+        batch.discover(tmp_path)
+    with pytest.raises(SystemExit):
+        batch.main([str(tmp_path), "--out", str(tmp_path / "g.csv")])
+    assert not (tmp_path / "g.csv").exists()
+
+
+def test_unsafe_student_names_are_refused_and_formulas_never_reach_the_gradebook(tmp_path):
+    root = tmp_path / "subs"
+    root.mkdir()
+    for name in ("=cmd|' -C calc'!A0", "x" * 243, "+1", "@sum", "ann", "José-2.b"):
+        (root / f"{name}.ipynb").write_text("{}")
+    refused = []
+    students, _ = batch.discover(root, refused)
+    assert sorted(students) == ["José-2.b", "ann"]
+    assert len(refused) == 4
+    out = tmp_path / "g.csv"
+    batch.write_gradebook(out, {"=x": {"student": "=x", "total": "1"}}, [])
+    assert _gradebook(out) == {"'=x": {"student": "'=x", "total": "1"}}
+
+
+def test_a_feedback_file_that_cannot_be_written_costs_that_student_only(tmp_path, monkeypatch):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson))
+    real = batch._atomic_write
+
+    def failing(path, write, mode=0o644):
+        if Path(path).name == "bob.txt":
+            raise OSError(36, "File name too long")
+        return real(path, write, mode)
+
+    monkeypatch.setattr(batch, "_atomic_write", failing)
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    assert sorted(_gradebook(out)) == ["ann", "bob", "cem"]
 
 
 # -- the JSON wire ------------------------------------------------------------------------
@@ -990,7 +1093,7 @@ def test_regrading_one_student_keeps_everyone_else(tmp_path, monkeypatch):
     before = _gradebook(out)
     only_bob = tmp_path / "resubmitted"
     only_bob.mkdir()
-    (only_bob / "bob").symlink_to(submissions / "bob")
+    shutil.copytree(submissions / "bob", only_bob / "bob")
     monkeypatch.setattr(
         batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0)
     )

@@ -16,6 +16,7 @@ import json
 import os
 import re
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -27,14 +28,50 @@ from pathlib import Path
 from .tasks import LESSONS, case_file, tasks_of
 
 
+MAX_NOTEBOOK_BYTES = 20 << 20
+"""A submitted notebook larger than this is not read (nor graded)."""
+STUDENT_NAME = re.compile(r"[^\W_][\w.-]{0,63}")
+"""A student's name (folder, or notebook stem): a letter or digit first, then at most 63 letters,
+digits, ``_ . -``. Nothing else reaches a file name or the gradebook (no path separators, no
+formula prefixes ``= + - @``, no control characters, no name too long for the file system)."""
+
+
+class NotAFile(ValueError):
+    """A submitted path that is not a regular file of the submissions folder (said in ``str``)."""
+
+
+def read_submitted(path, limit=MAX_NOTEBOOK_BYTES):
+    """The bytes of the regular file at ``path``, never through a symbolic link.
+
+    Raises :class:`NotAFile` (a message that names no content) for a link, a FIFO, a device, a
+    folder or a file over ``limit`` bytes. The batch and the worker run outside the sandbox, as
+    the instructor: what a student submits must never make them open something else.
+    """
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as error:
+        raise NotAFile(f"cannot be opened as a regular file ({error.strerror})") from None
+    with os.fdopen(descriptor, "rb") as handle:
+        info = os.fstat(handle.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise NotAFile("is not a regular file")
+        if info.st_size > limit:
+            raise NotAFile(f"is larger than {limit >> 20} MB")
+        data = handle.read(limit + 1)
+    if len(data) > limit:
+        raise NotAFile(f"is larger than {limit >> 20} MB")
+    return data
+
+
 def lesson_of(path):
     """Which exercise a submitted notebook is: its metadata, else its file name; None if neither."""
     try:
-        with open(path, encoding="utf-8") as handle:
-            exercise = json.load(handle).get("metadata", {}).get("q1course", {}).get("exercise")
+        exercise = (
+            json.loads(read_submitted(path)).get("metadata", {}).get("q1course", {}).get("exercise")
+        )
         if exercise in LESSONS:
             return exercise
-    except (OSError, ValueError, AttributeError):
+    except (ValueError, AttributeError):
         pass
     for match in re.finditer(r"(?:^|[^0-9])([0-9]{2})_", path.name):
         found = [name for name in LESSONS if name.startswith(match.group(1) + "_")]
@@ -43,26 +80,76 @@ def lesson_of(path):
     return None
 
 
-def discover(root):
-    """``{student: {lesson: notebook path}}`` and a list of notebooks nobody could place."""
+def _notebooks_in(folder, refused):
+    """The regular ``*.ipynb`` files under the real folder ``folder``, never following a link.
+
+    Links, FIFOs and devices named ``*.ipynb`` go to ``refused`` as ``(path, why)``.
+    """
+    found = []
+    for parent, dirs, files in os.walk(folder, followlinks=False):
+        links = [d for d in dirs if os.path.islink(os.path.join(parent, d))]
+        dirs[:] = sorted(d for d in dirs if d != ".ipynb_checkpoints" and d not in links)
+        for name in sorted(files + links):
+            path = Path(parent) / name
+            if not name.endswith(".ipynb"):
+                continue
+            mode = os.lstat(path).st_mode
+            if stat.S_ISREG(mode):
+                found.append(path)
+            else:
+                refused.append((path, "not a regular file (a link, FIFO or device)"))
+    return found
+
+
+def real_folder(path):
+    """True if ``path`` is a folder itself, not a symbolic link to one."""
+    try:
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def discover(root, refused=None):
+    """``{student: {lesson: notebook path}}`` and a list of notebooks nobody could place.
+
+    Only real folders and regular notebook files directly in ``root`` are students; a symbolic
+    link, FIFO or device (anywhere under ``root``) and a name :data:`STUDENT_NAME` refuses are
+    skipped and listed in ``refused`` as ``(path, why)``. Two entries of the same student
+    (``ann.ipynb`` and ``ann/``) raise ValueError naming both: merging them would let either
+    overwrite the other's grade.
+    """
+    refused = [] if refused is None else refused
     root = Path(root)
     if not root.is_dir():
         raise ValueError(
             f"SUBMISSIONS must be a folder with one folder or notebook per student, got {root}"
         )
-    students, unplaced = {}, []
+    root = root.resolve()  # the instructor's own path may be a link; nothing inside it may
+    entries = {}
     for entry in sorted(root.iterdir()):
         if entry.name.startswith("."):
             continue
-        if entry.is_dir():
-            notebooks = sorted(
-                p for p in entry.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts
-            )
+        mode = os.lstat(entry).st_mode
+        if stat.S_ISDIR(mode):
             student = entry.name
-        elif entry.suffix == ".ipynb":
-            notebooks, student = [entry], entry.stem
+        elif stat.S_ISREG(mode) and entry.suffix == ".ipynb":
+            student = entry.stem
+        elif stat.S_ISREG(mode):
+            continue  # a stray file of the instructor's (a CSV, a README)
         else:
+            refused.append((entry, "not a regular file or folder (a link, FIFO or device)"))
             continue
+        if not STUDENT_NAME.fullmatch(student):
+            refused.append((entry, "not a student name (letters, digits, _ . -, 64 at most)"))
+            continue
+        entries.setdefault(student, []).append(entry)
+    twice = {s: found for s, found in entries.items() if len(found) > 1}
+    if twice:
+        listed = "; ".join(" and ".join(str(p) for p in found) for found in twice.values())
+        raise ValueError(f"two submissions of the same student, grade neither: {listed}")
+    students, unplaced = {}, []
+    for student, (entry,) in entries.items():
+        notebooks = _notebooks_in(entry, refused) if entry.is_dir() else [entry]
         found = students.setdefault(student, {})
         for notebook in notebooks:
             lesson = lesson_of(notebook)
@@ -255,9 +342,21 @@ def write_gradebook(path, rows, task_columns):
         writer = csv.DictWriter(handle, ["student", *task_columns, "total"], extrasaction="ignore")
         writer.writeheader()
         for student in sorted(rows):
-            writer.writerow(rows[student])
+            writer.writerow({key: _cell(value) for key, value in rows[student].items()})
 
     _atomic_write(path, write)
+
+
+_FORMULA = ("=", "+", "-", "@", "\t", "\r")
+
+
+def _cell(value):
+    """``value`` safe in a spreadsheet: a text starting like a formula gets a leading ``'``.
+
+    Names found by :func:`discover` never start so (:data:`STUDENT_NAME`); a row merged from
+    another gradebook might.
+    """
+    return "'" + value if isinstance(value, str) and value.startswith(_FORMULA) else value
 
 
 def _points(value):
@@ -468,11 +567,14 @@ def main(argv=None):
                 f"--{name.replace('_', '-')} must be a positive number of seconds, "
                 f"got {getattr(args, name)}"
             )
+    refused = []
     try:
-        students, unplaced = discover(args.submissions)
+        students, unplaced = discover(args.submissions, refused)
         lessons = _choose_lessons(args.lessons, students)
     except ValueError as error:
         parser.error(str(error))
+    for path, why in refused:
+        print(f"q1course grade: skipped {path}: {why}", file=sys.stderr)
     cases = None
     if args.cases is not None:
         cases = Path(args.cases).resolve()
@@ -536,14 +638,24 @@ def main(argv=None):
     results = {s: {} for s in todo}
     lock = threading.Lock()
     started = time.monotonic()
-    root = Path(args.submissions)
+    root = Path(args.submissions).resolve()
 
     def finish(student):
-        """Write the student's row and feedback with what is known so far (atomically, both)."""
+        """Write the student's row and feedback with what is known so far (atomically, both).
+
+        A feedback file that cannot be written costs that student's feedback only (said on
+        stderr); the row is still written.
+        """
         feedback = feedback_dir / f"{student}.txt"
-        old = feedback.read_text(encoding="utf-8") if feedback.exists() else ""
+        try:
+            old = feedback.read_text(encoding="utf-8") if feedback.exists() else ""
+        except (OSError, ValueError):
+            old = ""
         row, text = student_row(student, results[student], rows.get(student), old)
-        _atomic_write(feedback, lambda handle: handle.write(text))
+        try:
+            _atomic_write(feedback, lambda handle: handle.write(text))
+        except OSError as error:
+            print(f"q1course grade: feedback of {student} not written: {error}", file=sys.stderr)
         rows[student] = row
         write_gradebook(out, rows, task_columns)
 
@@ -590,7 +702,7 @@ def main(argv=None):
                     "cases": cases,
                     "no_sandbox": args.no_sandbox,
                     "edition": editions.get(lesson),
-                    "folder": root / s if (root / s).is_dir() else None,
+                    "folder": root / s if real_folder(root / s) else None,
                 }
                 futures[pool.submit(_run_worker, path, lesson, limits)] = (s, lesson)
             try:

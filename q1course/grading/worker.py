@@ -10,7 +10,8 @@ never mounts.
 
 import argparse
 import json
-import shutil
+import os
+import stat
 import sys
 import tempfile
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 import nbformat
 
 from . import sandbox, static
+from .batch import NotAFile, read_submitted, real_folder
 from .tasks import tasks_of, use_cases
 
 MAX_FOLDER_BYTES = 50 << 20
@@ -35,25 +37,48 @@ def _score(task, outcome):
 
 
 def _working_copy(folder, workdir, notes):
-    """Copy the student's own folder (their data files) into the kernel's working directory."""
-    if folder is None:
+    """Copy the student's own folder (their data files) into the kernel's working directory.
+
+    Only regular files under the real folder, read without following any link (the worker runs
+    as the instructor, outside the sandbox): a link, FIFO or device in the folder is left out.
+    """
+    if folder is None or not real_folder(folder):
         return
     folder = Path(folder)
-    files = [
-        p
-        for p in folder.rglob("*")
-        if p.is_file() and not p.is_symlink() and ".ipynb_checkpoints" not in p.parts
-    ]
-    if sum(p.stat().st_size for p in files) > MAX_FOLDER_BYTES:
+    files, total = [], 0
+    for parent, dirs, names in os.walk(folder, followlinks=False):
+        dirs[:] = [d for d in dirs if d != ".ipynb_checkpoints" and real_folder(Path(parent) / d)]
+        for name in names:
+            info = os.lstat(Path(parent) / name)
+            if stat.S_ISREG(info.st_mode):
+                files.append(Path(parent) / name)
+                total += info.st_size
+    if total > MAX_FOLDER_BYTES:
         notes.append(
             f"the submission's folder holds more than {MAX_FOLDER_BYTES >> 20} MB; "
             "it was not copied"
         )
         return
     for path in files:
+        try:
+            data = read_submitted(path, MAX_FOLDER_BYTES)
+        except NotAFile:
+            continue  # replaced by a link or a FIFO since it was listed
         target = Path(workdir) / path.relative_to(folder)
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(path, target)
+        target.write_bytes(data)
+
+
+def _read_notebook(path):
+    """The submitted notebook, or a reason it is not one that quotes nothing of the file."""
+    try:
+        return nbformat.reads(read_submitted(path).decode("utf-8"), as_version=4), None
+    except NotAFile as error:
+        return None, f"not a readable notebook (it {error})"
+    except UnicodeDecodeError:
+        return None, "not a readable notebook (not UTF-8 text)"
+    except Exception as error:  # not JSON, not a notebook: say which, never what the file holds
+        return None, f"not a readable notebook ({type(error).__name__})"
 
 
 def grade_notebook(
@@ -84,10 +109,8 @@ def grade_notebook(
     """
     started = time.monotonic()
     notes = []
-    try:
-        notebook = nbformat.read(str(path), as_version=4)
-    except Exception as error:  # not JSON, not a notebook, unreadable: the notebook earns nothing
-        reason = f"not a readable notebook ({type(error).__name__}: {str(error)[:120]})"
+    notebook, reason = _read_notebook(path)
+    if notebook is None:  # not JSON, not a notebook, not a regular file: it earns nothing
         return {"tasks": _zero(tasks_of(lesson), reason), "notes": notes, "seconds": 0.0}
 
     from .kernel import KernelDidNotStart, Session
