@@ -6,6 +6,7 @@ must score and why) with ``--jobs 2``; the tests then read its gradebook and fee
 """
 
 import ast
+import base64
 import csv
 import json
 import math
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import zlib
 from pathlib import Path
 
 import nbformat
@@ -397,7 +399,7 @@ def test_wire_round_trips_plain_data_and_arrays_exactly():
     assert math.isnan(decoded["nan"])
     assert decoded["target"] == {
         "__object__": "Target",
-        "fields": {"x": 1.0, "y": 2.0, "area": 3.0},
+        "fields": {"x": 1.0, "y": 2.0, "area": 3.0, "stamp": None},
     }
 
 
@@ -418,6 +420,71 @@ def test_wire_keeps_no_live_object_so_a_lying_eq_has_nothing_to_work_with():
         flat = decoded[0] if isinstance(decoded, list) else decoded
         assert flat["__object__"] in ("Liar", "Anything") and flat["fields"] is None
         assert decoded != 1.0
+
+
+def _wire_array(raw, dtype, shape):
+    data = base64.b64encode(zlib.compress(raw, 9)).decode("ascii")
+    return {"__ndarray__": {"dtype": dtype, "shape": shape, "data": data}}
+
+
+def test_a_compressed_bomb_or_a_mismatched_array_is_refused_before_it_inflates():
+    bomb = _wire_array(bytes(1 << 30), "|u1", [1 << 30])  # 1 GiB of zeros: about 1 MB packed
+    assert len(bomb["__ndarray__"]["data"]) < 2 << 20
+    with pytest.raises(ValueError, match="larger than"):
+        prelude.decode(bomb)
+    small = bytes(64)
+    for dtype, shape, raw in [
+        ("|u1", [8], small),  # more data than the shape holds
+        ("|u1", [0], small),  # an empty array with data (zlib's max_length 0 is no limit)
+        ("<f8", [100], small),  # less data than the shape holds
+        ("|O", [8], small),  # objects
+        ("|u1", [-8], small),
+        ("|u1", "8", small),
+    ]:
+        with pytest.raises(ValueError):
+            prelude.decode(_wire_array(raw, dtype, shape))
+    spec = _wire_array(small, "|u1", [64])
+    spec["__ndarray__"]["data"] = base64.b64encode(b"not zlib").decode()
+    with pytest.raises(ValueError):
+        prelude.decode(spec)
+    assert prelude.decode(_wire_array(small, "|u1", [8, 8])).shape == (8, 8)
+    assert prelude.decode(_wire_array(b"", "<f4", [0, 3])).shape == (0, 3)
+
+
+def test_a_check_that_raises_on_a_returned_value_fails_that_case_only():
+    from q1course.grading.tasks import UNREADABLE, run_cases
+
+    task = next(t for t in tasks_of("03_p_control_analysis") if t.function == "choose_kp")
+    answers = iter([1e200] + [None] * 100)
+
+    def caller(name, args, timeout=None):
+        value = next(answers)
+        if value is None:  # the right answer for the other cases
+            from q1course import analysis
+
+            value = analysis.recommended_kp(*args, min_phase_margin_deg=60.0)
+        return "ok", value
+
+    outcome = run_cases(task, caller)
+    assert outcome.passed == outcome.total - 1 and UNREADABLE in outcome.reason
+
+
+def test_exercise_03_forbids_the_loops_its_task_asks_for():
+    report = _report(
+        "import control as ct\nfrom q1course import analysis",
+        "def heading_margins(kp, fx, delay):\n"
+        "    gm, pm, _, _, wc, _ = ct.stability_margins(analysis.heading_loop(kp, fx, delay))\n"
+        "    return pm, wc, gm",
+    )
+    task = next(t for t in tasks_of("03_p_control_analysis") if t.function == "heading_margins")
+    assert static.uses_of("heading_margins", task.forbidden, report) == [
+        "q1course.analysis.heading_loop"
+    ]
+    from q1course.grading.edition import hidden_names
+
+    assert {"heading_loop", "closed_loop", "sampled_heading_loop"} <= hidden_names(
+        "03_p_control_analysis"
+    )["q1course.analysis"]
 
 
 # -- reading code with ast ----------------------------------------------------------------

@@ -16,7 +16,10 @@ PHASE_MARGIN_DEG = 60.0
 gain that keeps at least this much phase margin."""
 
 _REFERENCES = ("q1course.analysis.margins", "q1course.analysis.margins_of", "q1course.analysis.max_stable_kp",
-               "q1course.analysis.max_stable_kp_sampled", "q1course.analysis.recommended_kp")
+               "q1course.analysis.max_stable_kp_sampled", "q1course.analysis.recommended_kp",
+               # the loops the task text asks the student to build with python-control
+               "q1course.analysis.heading_loop", "q1course.analysis.closed_loop",
+               "q1course.analysis.sampled_heading_loop")
 
 
 @functools.cache

@@ -114,10 +114,10 @@ def _run_episodes(task, caller):
 TASKS = (
     Task("04.wheel_speeds", "wheel_speeds", 2, _wheel_cases,
          lambda value, case: _pair_problem(value, case.expected, "(left, right)"),
-         forbidden=("q1course.loop.wheel_speeds", "q1course.loop.body_twist")),
+         forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist")),
     Task("04.body_twist", "body_twist", 2, _twist_cases,
          lambda value, case: _pair_problem(value, case.expected, "(linear_x, angular_z)"),
-         forbidden=("q1course.loop.wheel_speeds", "q1course.loop.body_twist")),
+         forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist")),
     Task("04.stop_at_ball", "StopAtBall", 4, _episode_cases, forbidden=("q1course.controller.PController",),
          run=_run_episodes),
 )

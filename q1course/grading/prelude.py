@@ -23,6 +23,9 @@ MIME = "text/x-q1course-result"
 MAX_RESULT_CHARS = (
     8_000_000  # of JSON text; a 640x480x3 image is 0.9 MB raw (less, compressed, in base64)
 )
+MAX_ARRAY_BYTES = 64 << 20
+"""Largest array (raw bytes) either side decodes: far above any case (a 640x480 depth image in
+float64 is 2.5 MB), far below what would hurt the grader."""
 
 
 def encode(value, _depth=0):
@@ -83,8 +86,24 @@ def decode(data, live=False):
         import numpy as np
 
         spec = data["__ndarray__"]
-        raw = zlib.decompress(base64.b64decode(spec["data"]))
-        return np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"]).copy()
+        dtype, shape = np.dtype(spec["dtype"]), spec["shape"]
+        if dtype.kind not in "biuf" or not isinstance(shape, list):
+            raise ValueError(f"array of dtype {dtype} or shape {shape!r} cannot be graded")
+        if not all(type(n) is int and n >= 0 for n in shape) or len(shape) > 8:
+            raise ValueError(f"array shape {shape!r} is not a list of sizes")
+        size = dtype.itemsize * math.prod(shape)
+        if size > MAX_ARRAY_BYTES:
+            raise ValueError(f"array of {size:,} bytes is larger than {MAX_ARRAY_BYTES:,}")
+        # The size is known before anything is inflated: a few compressed bytes may not become
+        # a gigabyte (a zip bomb), and what does not fit the declared shape is refused.
+        inflate = zlib.decompressobj()
+        try:  # max_length 0 would mean "no limit": ask for one byte more than an empty array
+            raw = inflate.decompress(base64.b64decode(spec["data"], validate=True), size or 1)
+        except zlib.error:
+            raise ValueError("array data is not zlib-compressed") from None
+        if len(raw) != size or inflate.unconsumed_tail or not inflate.eof or inflate.unused_data:
+            raise ValueError("array data does not match its dtype and shape")
+        return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
     if "__float__" in data:
         return float(data["__float__"])
     if "__npscalar__" in data:

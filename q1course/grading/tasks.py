@@ -87,7 +87,7 @@ def run_cases(task, caller):
         if status == "missing":
             return Outcome(0, len(cases), value)
         if status == "ok":
-            problem = task.check(value, case)
+            problem = checked(task, value, case)
             if problem is None:
                 passed += 1
                 continue
@@ -97,6 +97,22 @@ def run_cases(task, caller):
         if status in ("timeout", "died"):
             break
     return Outcome(passed, len(cases), summary(passed, len(cases), failures))
+
+
+UNREADABLE = "the grader could not evaluate the returned value"
+
+
+def checked(task, value, case):
+    """``task.check(value, case)``; a check that raises on the returned value fails the case.
+
+    The value is the student's (``choose_kp`` returning 1e200 makes a margin computation raise):
+    it must cost that case, not leave the notebook "not graded" for ever. An error anywhere else
+    in the grader is still the grader's.
+    """
+    try:
+        return task.check(value, case)
+    except Exception as error:  # noqa: BLE001 - any failure on a student's value is that value's
+        return f"{UNREADABLE} ({type(error).__name__})"
 
 
 def summary(passed, total, failures, noun="cases"):
