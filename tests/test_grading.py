@@ -487,6 +487,29 @@ def test_exercise_03_forbids_the_loops_its_task_asks_for():
     )["q1course.analysis"]
 
 
+def test_every_output_counts_against_the_budget_and_a_call_sends_one_result(tmp_path):
+    from q1course.grading.kernel import Session
+
+    mime = prelude.MIME
+    cells = [
+        "from IPython.display import publish_display_data\n"
+        f"for _ in range(24):\n    publish_display_data({{{mime!r}: 'x' * 3_000_000}})",
+        "raise ValueError('y' * 1_500_000)",
+        "def f(x):\n    return x + 1",
+        f"def g(x):\n    publish_display_data({{{mime!r}: 'forged'}})\n    return x",
+    ]
+    notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
+    session = Session(notebook, tmp_path, 30, 10, time.monotonic() + 120)
+    try:
+        notes = session.start()
+        assert [n.split(" printed")[0] for n in notes] == ["cell 1", "cell 2"]
+        assert session.call("f", [1]) == ("ok", 2)
+        assert session.call("g", [1])[0] == "error"
+        assert session.call("f", [2]) == ("ok", 3)
+    finally:
+        session.dispose()
+
+
 # -- reading code with ast ----------------------------------------------------------------
 def _report(*sources):
     notebook = nbformat.v4.new_notebook()

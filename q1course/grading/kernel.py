@@ -20,6 +20,7 @@ import tempfile
 import time
 
 import nbformat
+import zmq
 from jupyter_client.kernelspec import KernelSpec
 from jupyter_core.utils import run_sync
 from jupyter_client.manager import AsyncKernelManager
@@ -38,17 +39,38 @@ _NO_EXIT = (
 MAX_CELL_OUTPUT_CHARS = 1_000_000  # characters a student cell may print before the rest is dropped
 
 
+MAX_MESSAGE_BYTES = 64 << 20
+"""Largest message the grader takes from the kernel (8 times the largest result): zmq drops the
+connection on anything larger before it is in the grader's memory (a 300 MB exception message),
+and that notebook loses the outputs in flight; smaller ones are counted by :class:`_Client`."""
+
+
+def _size(content):
+    """Characters of one output message: its text, every MIME bundle, and an error's fields."""
+    data = content.get("data", {})
+    size = len(str(content.get("text", ""))) + sum(len(str(v)) for v in data.values())
+    size += len(str(content.get("ename", ""))) + len(str(content.get("evalue", "")))
+    return size + sum(len(str(line)) for line in content.get("traceback", []) or [])
+
+
 class _Client(NotebookClient):
-    """nbclient with a per-cell output budget, so megabytes of prints cannot swamp the grader."""
+    """nbclient with a per-cell output budget, so megabytes of prints cannot swamp the grader.
+
+    Every output counts, errors (their message and traceback) included. A message carrying the
+    grader's result type counts against a budget of its own: one per call, at most
+    :data:`prelude.MAX_RESULT_CHARS`; a second one, or a larger one, floods the cell.
+    """
 
     def output(self, outs, msg, display_id, cell_index):
         content = msg.get("content", {})
-        data = content.get("data", {})
-        if prelude.MIME in data:  # the grader's own result always gets through
+        size = _size(content)
+        if prelude.MIME in content.get("data", {}):
+            self.results += 1
+            if self.results > 1 or size > prelude.MAX_RESULT_CHARS + 1000:
+                self.flooded = True
+                return None
             return super().output(outs, msg, display_id, cell_index)
-        self.cell_bytes += len(str(content.get("text", ""))) + sum(
-            len(str(v)) for v in data.values()
-        )
+        self.cell_bytes += size
         if self.cell_bytes > MAX_CELL_OUTPUT_CHARS:
             self.flooded = True
             return None
@@ -67,6 +89,12 @@ class _KernelManager(AsyncKernelManager):
     def format_kernel_cmd(self, extra_arguments=None):
         command = super().format_kernel_cmd(extra_arguments)
         return self.jail(command) if self.jail else command
+
+    def client(self, **kwargs):
+        kc = super().client(**kwargs)
+        # A default of the client's own context, so it holds for every socket it opens later.
+        kc.context.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        return kc
 
     def write_connection_file(self, **kwargs):
         super().write_connection_file(**kwargs)
@@ -160,7 +188,7 @@ class Session:
             kernel_manager_class=_KernelManager,
             startup_timeout=60,
         )
-        self.client.cell_bytes, self.client.flooded = 0, False
+        self.client.cell_bytes, self.client.results, self.client.flooded = 0, 0, False
         self.client.on_cell_executed = self._remember_reply
         km = self.client.km = self.client.create_kernel_manager()
         km._kernel_spec = KernelSpec(**_SPEC)
@@ -226,7 +254,7 @@ class Session:
         cell = nbformat.v4.new_code_cell(source)
         cell.metadata["q1_timeout"] = max(1, math.ceil(min(timeout, max(self.remaining(), 1))))
         self.client.nb.cells.append(cell)
-        self.client.cell_bytes, self.client.flooded = 0, False
+        self.client.cell_bytes, self.client.results, self.client.flooded = 0, 0, False
         self._reply = {}
         try:
             cell = self.client.execute_cell(

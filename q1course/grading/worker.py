@@ -11,6 +11,7 @@ never mounts.
 import argparse
 import json
 import os
+import resource
 import stat
 import sys
 import tempfile
@@ -23,6 +24,8 @@ from . import sandbox, static
 from .batch import NotAFile, read_submitted, real_folder
 from .tasks import tasks_of, use_cases
 
+WORKER_MEMORY_BYTES = 4 << 30
+"""Address space of the worker process (bytes)."""
 MAX_FOLDER_BYTES = 50 << 20
 """A student's folder larger than this is not copied into the sandbox (the notebook still runs)."""
 
@@ -202,6 +205,9 @@ def main(argv=None):
     )
     parser.add_argument("--no-sandbox", action="store_true")
     args = parser.parse_args(argv)
+    # The worker reads what the kernel sends: whatever slips past the output budgets, it cannot
+    # take more than this much memory (lesson 04's simulation peaks at 1.6 GB of address space).
+    resource.setrlimit(resource.RLIMIT_AS, (WORKER_MEMORY_BYTES, WORKER_MEMORY_BYTES))
     use_cases(
         args.cases
     )  # a command-line argument, not an environment variable the kernel would inherit
