@@ -722,6 +722,57 @@ def test_honest_code_is_not_flagged(name, sources):
     )
 
 
+HSV_FORBIDDEN = next(t for t in tasks_of("01_hsv_segmentation") if t.function == "bgr_to_hsv")
+HSV_FORBIDDEN = HSV_FORBIDDEN.forbidden
+
+
+@pytest.mark.parametrize(
+    "sources",
+    [
+        [
+            "import cv2",
+            "OPS = {}",
+            "OPS['convert'] = cv2.cvtColor",
+            "def bgr_to_hsv(b, g, r):\n    return OPS['convert'](b, 40)",
+        ],
+        [
+            "import cv2",
+            "OPS = []",
+            "OPS.append(cv2.cvtColor)",
+            "def bgr_to_hsv(b, g, r):\n    return OPS[0](b, 40)",
+        ],
+        [
+            "import importlib",
+            "def bgr_to_hsv(b, g, r):\n    return importlib.import_module('cv2').cvtColor(b, 40)",
+        ],
+        ["def bgr_to_hsv(b, g, r):\n    return __import__('cv2').cvtColor(b, 40)"],
+        [
+            "import importlib\nname = 'c' + 'v2'",
+            "def bgr_to_hsv(b, g, r):\n    return importlib.import_module(name).cvtColor(b, 40)",
+        ],
+        ["from cv2 import cvtColor as bgr_to_hsv"],
+    ],
+)
+def test_stored_and_imported_by_name_forbidden_calls_are_flagged(sources):
+    assert static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, _report(*sources))
+
+
+def test_the_students_own_python_files_are_read_too(tmp_path):
+    (tmp_path / "helper.py").write_text(
+        "import cv2\n\ndef convert(b, g, r):\n    return cv2.cvtColor(b, 40)\n"
+    )
+    (tmp_path / "honest.py").write_text("def convert(b, g, r):\n    return (b, g, r)\n")
+    for cell in ("from helper import convert as bgr_to_hsv", "from helper import *"):
+        notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(cell)])
+        report = static.analyse(notebook, tmp_path)
+        found = static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, report)
+        assert found == ["cv2.cvtColor (in helper.py)"], cell
+    notebook = nbformat.v4.new_notebook(
+        cells=[nbformat.v4.new_code_cell("from honest import convert as bgr_to_hsv")]
+    )
+    assert static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, static.analyse(notebook, tmp_path)) == []
+
+
 def test_ipython_magics_do_not_stop_the_static_pass():
     report = _report("%matplotlib inline\nimport numpy as np", "def f(x):\n    return np.sum(x)")
     assert report.unparsable == [] and "f" in report.top_level

@@ -23,6 +23,7 @@ class Report:
     bindings: dict = field(default_factory=dict)  # local name -> set of dotted import paths
     top_level: dict = field(default_factory=dict)  # name -> [statements binding it at top level]
     star_imports: set = field(default_factory=set)  # modules imported with *
+    local: dict = field(default_factory=dict)  # module name -> Report of the student's own .py
 
 
 def _python_source(source):
@@ -49,14 +50,63 @@ def _bound_names(statement):
     return names
 
 
-def analyse(notebook):
-    """Parse the code cells of ``notebook`` (an nbformat node) into a :class:`Report`."""
-    report = Report()
-    for index, cell in enumerate(notebook.cells):
-        if cell.cell_type != "code" or not cell.source.strip():
-            continue
+def _mutated_name(statement):
+    """The notebook-level name a statement changes in place: ``d["k"] = v``, ``d.k = v``,
+    ``d.update(...)``, ``d.append(...)`` (what it puts there is then part of ``d``)."""
+    targets = []
+    if isinstance(statement, (ast.Assign, ast.AugAssign, ast.AnnAssign)):
+        targets = statement.targets if isinstance(statement, ast.Assign) else [statement.target]
+    elif isinstance(statement, ast.Expr) and isinstance(statement.value, ast.Call):
+        targets = [statement.value.func]
+    for target in targets:
+        if isinstance(target, (ast.Subscript, ast.Attribute)):
+            while isinstance(target, (ast.Subscript, ast.Attribute)):
+                target = target.value
+            if isinstance(target, ast.Name):
+                return target.id
+    return None
+
+
+def analyse(notebook, folder=None):
+    """Parse the code cells of ``notebook`` (an nbformat node) into a :class:`Report`.
+
+    ``folder`` (the student's folder): its ``*.py`` files are parsed too, as modules the notebook
+    may import (``from helper import bgr_to_hsv``); see :func:`uses_of`.
+    """
+    report = _analyse_sources(
+        [
+            (index, cell.source)
+            for index, cell in enumerate(notebook.cells)
+            if cell.cell_type == "code" and cell.source.strip()
+        ]
+    )
+    for name, source in _local_modules(folder).items():
+        report.local[name] = _analyse_sources([(0, source)])
+    return report
+
+
+def _local_modules(folder):
+    """``{module name: source}`` of the regular ``*.py`` files at the top of ``folder``."""
+    if folder is None:
+        return {}
+    from pathlib import Path
+
+    from .batch import NotAFile, read_submitted
+
+    found = {}
+    for path in sorted(Path(folder).glob("*.py"))[:50]:
         try:
-            module = ast.parse(_python_source(cell.source))
+            found[path.stem] = read_submitted(path, 1 << 20).decode("utf-8", "replace")
+        except NotAFile:
+            continue
+    return found
+
+
+def _analyse_sources(cells):
+    report = Report()
+    for index, source in cells:
+        try:
+            module = ast.parse(_python_source(source))
         except (SyntaxError, ValueError) as error:
             report.unparsable.append((index, f"{type(error).__name__}: {error}"))
             continue
@@ -80,6 +130,11 @@ def analyse(notebook):
                         report.bindings.setdefault(alias.asname or alias.name, set()).add(
                             f"{node.module}.{alias.name}"
                         )
+    for _, module in report.tree:  # ``ops["c"] = cv2.cvtColor``: what ops holds joins ops
+        for statement in module.body:
+            name = _mutated_name(statement)
+            if name is not None and name not in report.bindings:
+                report.top_level.setdefault(name, []).append(statement)
     for _ in range(
         3
     ):  # top-level aliases of aliases (``a = analysis``, ``b = a``), a few levels deep
@@ -115,6 +170,12 @@ def paths_of(expr, report):
             if base.endswith(".__dict__"):
                 found.add(f"{base[: -len('.__dict__')]}.{key if key is not None else '*'}")
         return found
+    if isinstance(expr, ast.Call) and (
+        (isinstance(expr.func, ast.Name) and expr.func.id == "__import__")
+        or "importlib.import_module" in paths_of(expr.func, report)
+    ):  # a module imported by name: that module, or any module if the name is computed
+        key = _constant_string(expr.args[0]) if expr.args else None
+        return {key} if key is not None else {"sys.modules[]"}
     if (
         isinstance(expr, ast.Call)
         and isinstance(expr.func, ast.Name)
@@ -194,7 +255,7 @@ def _closure(name, report):
     return statements
 
 
-def uses_of(name, forbidden, report):
+def uses_of(name, forbidden, report, _depth=0):
     """Forbidden dotted paths that ``name`` (a notebook-level function or class) reaches.
 
     Parameters
@@ -236,11 +297,33 @@ def uses_of(name, forbidden, report):
             return True
         return opaque(path) and any(path.startswith(module + ".") for module in modules)
 
+    def check(paths):
+        found.update(p for p in paths if hit(p))
+        for path in paths:  # the student's own module: everything in it counts
+            if path.split(".")[0] in report.local:
+                scan(path.split(".")[0])
+
+    scanned = set()
+
+    def scan(module):
+        if _depth < 2 and module not in scanned:
+            scanned.add(module)
+            local = report.local[module]
+            for other in sorted(local.top_level):
+                found.update(
+                    f"{p} (in {module}.py)" for p in uses_of(other, forbidden, local, _depth + 1)
+                )
+
+    # The graded name itself imported (``from cv2 import cvtColor as bgr_to_hsv``).
+    if any(isinstance(s, (ast.Import, ast.ImportFrom)) for s in report.top_level.get(name, [])):
+        check(report.bindings.get(name, set()))
     for statement in _closure(name, report):
         for node in ast.walk(statement):
             if isinstance(node, (ast.Name, ast.Attribute, ast.Call, ast.Subscript)):
-                found.update(p for p in paths_of(node, report) if hit(p))
+                check(paths_of(node, report))
             if isinstance(node, ast.Name) and node.id not in user_defined and node.id in ours:
                 if any(_is_ours(module) for module in report.star_imports):
                     found.add(f"{node.id} (star import)")
+    for module in sorted(report.star_imports & set(report.local)):  # from helper import *
+        scan(module)
     return sorted(found)

@@ -137,7 +137,7 @@ def grade_notebook(
         try:
             session.launch()  # the kernel boots while the lint reads the code and the tasks load
             tasks = tasks_of(lesson)
-            report = static.analyse(notebook)
+            report = static.analyse(notebook, folder)
             notes += [f"cell {i + 1} is not valid Python ({m[:100]})" for i, m in report.unparsable]
             to_run = []
             for task in tasks:
