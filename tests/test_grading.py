@@ -33,6 +33,16 @@ FIXTURES = ROOT / "tests" / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
 
+def sandbox_cgroup_available():
+    from q1course.grading import sandbox
+
+    group = sandbox.Cgroup()
+    try:
+        return group.available
+    finally:
+        group.remove()
+
+
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
 # Tight, for the fixtures (their loops and hangs wait this long), with a margin for a loaded machine.
 LIMITS = ["--call-timeout", "3", "--cell-timeout", "8"]
@@ -508,6 +518,48 @@ def test_every_output_counts_against_the_budget_and_a_call_sends_one_result(tmp_
         assert session.call("f", [2]) == ("ok", 3)
     finally:
         session.dispose()
+
+
+@pytest.mark.skipif(
+    os.geteuid() != 0 or not sandbox_cgroup_available(), reason="cgroups need root here"
+)
+def test_a_sandbox_cgroup_caps_memory_and_processes_of_all_its_processes_together():
+    from q1course.grading import sandbox
+
+    # Four processes of 48 MB each: within any per-process limit, over the group's 128 MB.
+    limits = sandbox.Limits(total_memory_bytes=128 << 20, processes=8)
+    group = sandbox.Cgroup(limits)
+    assert group.available
+    hog = (
+        "import os, time\n"
+        "def fill():\n"
+        "    block = bytearray(48 << 20)\n    block[::4096] = b'x' * len(block[::4096])\n"
+        "    time.sleep(2)\n    return block\n"
+        "kids = []\n"
+        "for _ in range(3):\n"
+        "    pid = os.fork()\n"
+        "    if pid == 0:\n        fill()\n        os._exit(0)\n"
+        "    kids.append(pid)\n"
+        "fill()\n"
+        "print(1 + sum(os.waitpid(kid, 0)[1] == 0 for kid in kids))"
+    )
+    forks = (
+        "import os, sys, time\nmade = 0\n"
+        "for _ in range(20):\n"
+        "    try:\n        pid = os.fork()\n    except OSError:\n        break\n"
+        "    if pid == 0:\n        time.sleep(3)\n        os._exit(0)\n    made += 1\n"
+        "print(made)"
+    )
+    try:
+        run = subprocess.run(group.prefix() + [sys.executable, "-c", hog], capture_output=True)
+        assert int(run.stdout or 0) < 4  # the OOM killer took at least one of them
+        run = subprocess.run(group.prefix() + [sys.executable, "-c", forks], capture_output=True)
+        assert int(run.stdout) < 8
+        adj = subprocess.run(group.prefix() + ["cat", "/proc/self/oom_score_adj"], capture_output=True)
+        assert adj.stdout.strip() == b"1000"
+    finally:
+        group.remove()
+    assert not group.available
 
 
 # -- reading code with ast ----------------------------------------------------------------

@@ -146,6 +146,9 @@ class Session:
         self.skip = set()
         self.notes = []
         self.client = None
+        # One cgroup for every kernel this session starts: a memory and a process limit for the
+        # whole sandbox (where the machine allows it; see sandbox.Cgroup).
+        self._cgroup = sandbox.Cgroup(jail["limits"]) if jail else None
         self._sockets = tempfile.mkdtemp(prefix="q1grade-ipc-")
         os.chmod(self._sockets, 0o755)
         self._log = (
@@ -159,7 +162,7 @@ class Session:
     def _wrap(self, command):
         from .edition import package_dir
 
-        return sandbox.command(
+        return self._cgroup.prefix() + sandbox.command(
             command,
             work=self.workdir,
             sockets=self._sockets,
@@ -242,6 +245,8 @@ class Session:
     def dispose(self):
         """Close the kernel and remove its socket directory."""
         self.close()
+        if self._cgroup is not None:
+            self._cgroup.remove()
         self._log.close()
         shutil.rmtree(self._sockets, ignore_errors=True)
 

@@ -15,10 +15,14 @@ ignore the process limit as uid 0. Run as another user, bwrap builds an unprivil
 namespace and the kernel keeps that user's uid outside.
 """
 
+import contextlib
 import os
+import shlex
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,6 +63,9 @@ class Limits:
     """Largest file a process may write (bytes); also the size of /tmp and HOME."""
     cpu_seconds: int = 600
     """CPU time of each process (seconds)."""
+    total_memory_bytes: int = 4 << 30
+    """Memory of the whole sandbox, every process and its tmpfs pages together (bytes): a cgroup's
+    limit where the grader can make one (root, cgroups v1 or v2), see :class:`Cgroup`."""
 
 
 class Unavailable(RuntimeError):
@@ -233,6 +240,82 @@ def command(kernel_argv, *, work, sockets, edition, package_dir, limits=Limits()
             "--",
         ] + payload
     return args + ["--"] + payload + list(kernel_argv)
+
+
+_CGROUP_ROOT = Path("/sys/fs/cgroup")
+
+
+class Cgroup:
+    """A cgroup per sandbox with a memory and a process limit for all of it together (root only).
+
+    ``Cgroup(limits)`` makes the groups (cgroups v2 with the memory and pids controllers, else
+    the v1 ``memory`` and ``pids`` hierarchies); :attr:`available` is False when neither can be
+    made here (not root, or no such controllers), and then only the per-process limits hold.
+    :meth:`prefix` is a command prefix that moves the process into the groups, and sets its
+    ``oom_score_adj`` to 1000 (the kernel's OOM killer takes a sandbox before the grader), before
+    it runs the rest. :meth:`remove` kills what is left in the groups and removes them.
+    """
+
+    _count = 0
+
+    def __init__(self, limits=Limits()):
+        Cgroup._count += 1
+        name = f"q1grade-{os.getpid()}-{Cgroup._count}"
+        self.folders = []
+        if not _as_root():
+            return
+        unified = _CGROUP_ROOT / "cgroup.controllers"
+        try:
+            if unified.exists() and {"memory", "pids"} <= set(unified.read_text().split()):
+                self._make(_CGROUP_ROOT / name, {"memory.max": limits.total_memory_bytes,
+                                                 "memory.swap.max": 0,
+                                                 "pids.max": limits.processes})
+            elif (_CGROUP_ROOT / "memory").is_dir() and (_CGROUP_ROOT / "pids").is_dir():
+                self._make(_CGROUP_ROOT / "memory" / name,
+                           {"memory.limit_in_bytes": limits.total_memory_bytes,
+                            "memory.memsw.limit_in_bytes": limits.total_memory_bytes})
+                self._make(_CGROUP_ROOT / "pids" / name, {"pids.max": limits.processes})
+        except OSError:
+            self.remove()
+
+    def _make(self, folder, settings):
+        folder.mkdir()
+        self.folders.append(folder)
+        for key, value in settings.items():
+            if (folder / key).exists():  # memsw and swap.max only exist with swap accounting
+                (folder / key).write_text(str(value))
+
+    @property
+    def available(self):
+        return bool(self.folders)
+
+    def prefix(self):
+        """``sh -c`` joining the groups (and oom_score_adj 1000), then ``exec`` of the rest."""
+        steps = ["echo 1000 > /proc/self/oom_score_adj"]
+        steps += [f"echo $$ > {shlex.quote(str(f / 'cgroup.procs'))}" for f in self.folders]
+        return ["sh", "-c", " && ".join(steps) + ' && exec "$@"', "q1grade-sandbox"]
+
+    def pids(self):
+        found = set()
+        for folder in self.folders:
+            with contextlib.suppress(OSError):
+                found |= {int(p) for p in (folder / "cgroup.procs").read_text().split()}
+        return found
+
+    def remove(self):
+        """SIGKILL every process still in the groups, then remove them."""
+        for _ in range(50):
+            left = self.pids()
+            for pid in left:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+            for folder in list(self.folders):
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+                    self.folders.remove(folder)
+            if not self.folders:
+                return
+            time.sleep(0.05)
 
 
 def lock(folder):
