@@ -33,6 +33,7 @@ FIXTURES = ROOT / "tests" / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
 
+
 def sandbox_cgroup_available():
     from q1course.grading import sandbox
 
@@ -555,7 +556,9 @@ def test_a_sandbox_cgroup_caps_memory_and_processes_of_all_its_processes_togethe
         assert int(run.stdout or 0) < 4  # the OOM killer took at least one of them
         run = subprocess.run(group.prefix() + [sys.executable, "-c", forks], capture_output=True)
         assert int(run.stdout) < 8
-        adj = subprocess.run(group.prefix() + ["cat", "/proc/self/oom_score_adj"], capture_output=True)
+        adj = subprocess.run(
+            group.prefix() + ["cat", "/proc/self/oom_score_adj"], capture_output=True
+        )
         assert adj.stdout.strip() == b"1000"
     finally:
         group.remove()
@@ -959,7 +962,9 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
     for case in tasks["03.max_stable_kp"].cases():
         fx, tau = case.args
         assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
-    assert PHASE_MARGIN_DEG == 60.0  # the course's design rule (lesson 03b); pi / 6 below is its closed form
+    assert (
+        PHASE_MARGIN_DEG == 60.0
+    )  # the course's design rule (lesson 03b); pi / 6 below is its closed form
     for case in tasks["03.choose_kp"].cases():
         fx, tau = case.args
         assert case.expected == pytest.approx(math.pi / (6 * tau * fx), rel=2e-3)

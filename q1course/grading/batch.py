@@ -27,7 +27,6 @@ from pathlib import Path
 
 from .tasks import LESSONS, case_file, tasks_of
 
-
 MAX_NOTEBOOK_BYTES = 20 << 20
 """A submitted notebook larger than this is not read (nor graded)."""
 STUDENT_NAME = re.compile(r"[^\W_][\w.-]{0,63}")

@@ -44,7 +44,11 @@ def close(value, expected, abs_tol=0.0, rel_tol=0.0):
 def point_problem(value, expected, tolerance, what="(x, y)"):
     """Compare a returned point (or None) with the expected one, within ``tolerance`` pixels per axis."""
     if expected is None:
-        return None if value is None else f"returned {describe(value)}; None was expected (nothing to find)"
+        return (
+            None
+            if value is None
+            else f"returned {describe(value)}; None was expected (nothing to find)"
+        )
     if value is None:
         return "returned None, but there is something to find"
     if not isinstance(value, list) or len(value) != len(expected):

@@ -22,8 +22,8 @@ import time
 import nbformat
 import zmq
 from jupyter_client.kernelspec import KernelSpec
-from jupyter_core.utils import run_sync
 from jupyter_client.manager import AsyncKernelManager
+from jupyter_core.utils import run_sync
 from nbclient import NotebookClient
 from nbclient.exceptions import DeadKernelError
 
@@ -416,7 +416,7 @@ class Session:
                     )
                     channel.flush()
                     line = channel.readline(prelude.MAX_RESULT_CHARS + 2)
-                except (TimeoutError, socket.timeout):
+                except TimeoutError:
                     broken = ("timeout", f"took longer than {timeout:g} s")
                     return broken
                 except OSError:

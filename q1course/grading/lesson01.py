@@ -72,10 +72,33 @@ def _check_mask(value, case):
 
 
 TASKS = (
-    Task("01.bgr_to_hsv", "bgr_to_hsv", 2, _hsv_cases, _check_hsv,
-         forbidden=("cv2.cvtColor", "colorsys.rgb_to_hsv", "matplotlib.colors.rgb_to_hsv", "q1course.vision.hsv_mask")),
-    Task("01.red_mask", "red_mask", 3, _mask_cases, _check_mask,
-         forbidden=("q1course.vision.hsv_mask", "q1course.vision.find_target")),
-    Task("01.clean", "clean", 2, _clean_cases, _check_mask,
-         forbidden=("q1course.vision.clean_mask", "q1course.vision.find_target")),
+    Task(
+        "01.bgr_to_hsv",
+        "bgr_to_hsv",
+        2,
+        _hsv_cases,
+        _check_hsv,
+        forbidden=(
+            "cv2.cvtColor",
+            "colorsys.rgb_to_hsv",
+            "matplotlib.colors.rgb_to_hsv",
+            "q1course.vision.hsv_mask",
+        ),
+    ),
+    Task(
+        "01.red_mask",
+        "red_mask",
+        3,
+        _mask_cases,
+        _check_mask,
+        forbidden=("q1course.vision.hsv_mask", "q1course.vision.find_target"),
+    ),
+    Task(
+        "01.clean",
+        "clean",
+        2,
+        _clean_cases,
+        _check_mask,
+        forbidden=("q1course.vision.clean_mask", "q1course.vision.find_target"),
+    ),
 )

@@ -25,11 +25,16 @@ def _masks():
     for spec in _data()["rectangles"]:
         mask = np.zeros(spec["size"], np.uint8)
         for x0, y0, x1, y1 in spec["rects"]:
-            mask[y0:y1 + 1, x0:x1 + 1] = 255
+            mask[y0 : y1 + 1, x0 : x1 + 1] = 255
         found.append((spec["label"], mask))
     found += [(spec["label"], scenes.random_mask(spec)) for spec in _data()["random_masks"]]
     for name in _data()["asset_masks"]:
-        found.append((f"red mask of test image '{name}'", vision.clean_mask(vision.hsv_mask(images.load(name)))))
+        found.append(
+            (
+                f"red mask of test image '{name}'",
+                vision.clean_mask(vision.hsv_mask(images.load(name))),
+            )
+        )
     return found
 
 
@@ -66,7 +71,11 @@ def _detect_cases():
 def _check_detect(value, case):
     expected = case.expected
     if expected is None:
-        return None if value is None else f"returned {describe(value)}; None was expected (no red blob)"
+        return (
+            None
+            if value is None
+            else f"returned {describe(value)}; None was expected (no red blob)"
+        )
     if value is None:
         return "returned None, but there is a red blob"
     fields = value.get("fields") if isinstance(value, dict) and "__object__" in value else None
@@ -85,8 +94,13 @@ def _bearing_cases():
     cases = []
     for x, width, height, fovy in _data()["bearings"]:
         lens = camera.Intrinsics.from_fovy(fovy, width, height)
-        cases.append(Case(f"x={x} on a {width}x{height} camera, fovy {fovy} deg", (x, width, height, fovy),
-                          camera.bearing(x, lens)))
+        cases.append(
+            Case(
+                f"x={x} on a {width}x{height} camera, fovy {fovy} deg",
+                (x, width, height, fovy),
+                camera.bearing(x, lens),
+            )
+        )
     return cases
 
 
@@ -95,21 +109,63 @@ def _check_bearing(value, case):
     if angle is None:
         return f"returned {describe(value)}; a finite angle in radians (float) was expected"
     if not close(angle, case.expected, abs_tol=1e-6):
-        sign = " (check the sign: left of centre is positive)" if close(-angle, case.expected, abs_tol=1e-6) else ""
+        sign = (
+            " (check the sign: left of centre is positive)"
+            if close(-angle, case.expected, abs_tol=1e-6)
+            else ""
+        )
         return f"angle is off by more than 1e-6 rad{sign}"
     return None
 
 
 TASKS = (
-    Task("02.moments_centroid", "moments_centroid", 2, _moments_cases,
-         lambda value, case: point_problem(value, case.expected, 1e-6),
-         forbidden=("cv2.moments", "q1course.vision.centroid", "q1course.vision.find_target",
-                    "scipy.ndimage.center_of_mass")),
-    Task("02.largest_blob_centroid", "largest_blob_centroid", 3, _blob_cases,
-         lambda value, case: point_problem(value, case.expected, 1.0, "(cx, cy)"),
-         forbidden=("q1course.vision.largest_blob", "q1course.vision.centroid", "q1course.vision.find_target")),
-    Task("02.detect", "detect", 3, _detect_cases, _check_detect,
-         forbidden=("q1course.vision.find_target", "q1course.vision.largest_blob", "q1course.vision.centroid")),
-    Task("02.pixel_to_bearing", "pixel_to_bearing", 2, _bearing_cases, _check_bearing,
-         forbidden=("q1course.camera.bearing", "q1course.camera.pixel_of_bearing", "q1course.camera.Intrinsics")),
+    Task(
+        "02.moments_centroid",
+        "moments_centroid",
+        2,
+        _moments_cases,
+        lambda value, case: point_problem(value, case.expected, 1e-6),
+        forbidden=(
+            "cv2.moments",
+            "q1course.vision.centroid",
+            "q1course.vision.find_target",
+            "scipy.ndimage.center_of_mass",
+        ),
+    ),
+    Task(
+        "02.largest_blob_centroid",
+        "largest_blob_centroid",
+        3,
+        _blob_cases,
+        lambda value, case: point_problem(value, case.expected, 1.0, "(cx, cy)"),
+        forbidden=(
+            "q1course.vision.largest_blob",
+            "q1course.vision.centroid",
+            "q1course.vision.find_target",
+        ),
+    ),
+    Task(
+        "02.detect",
+        "detect",
+        3,
+        _detect_cases,
+        _check_detect,
+        forbidden=(
+            "q1course.vision.find_target",
+            "q1course.vision.largest_blob",
+            "q1course.vision.centroid",
+        ),
+    ),
+    Task(
+        "02.pixel_to_bearing",
+        "pixel_to_bearing",
+        2,
+        _bearing_cases,
+        _check_bearing,
+        forbidden=(
+            "q1course.camera.bearing",
+            "q1course.camera.pixel_of_bearing",
+            "q1course.camera.Intrinsics",
+        ),
+    ),
 )

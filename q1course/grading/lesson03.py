@@ -15,11 +15,17 @@ PHASE_MARGIN_DEG = 60.0
 """The design rule of task 4 (the course's, as in lesson 03; the article gives none): the fastest
 gain that keeps at least this much phase margin."""
 
-_REFERENCES = ("q1course.analysis.margins", "q1course.analysis.margins_of", "q1course.analysis.max_stable_kp",
-               "q1course.analysis.max_stable_kp_sampled", "q1course.analysis.recommended_kp",
-               # the loops the task text asks the student to build with python-control
-               "q1course.analysis.heading_loop", "q1course.analysis.closed_loop",
-               "q1course.analysis.sampled_heading_loop")
+_REFERENCES = (
+    "q1course.analysis.margins",
+    "q1course.analysis.margins_of",
+    "q1course.analysis.max_stable_kp",
+    "q1course.analysis.max_stable_kp_sampled",
+    "q1course.analysis.recommended_kp",
+    # the loops the task text asks the student to build with python-control
+    "q1course.analysis.heading_loop",
+    "q1course.analysis.closed_loop",
+    "q1course.analysis.sampled_heading_loop",
+)
 
 
 @functools.cache
@@ -29,8 +35,10 @@ def _data():
 
 def _command_cases():
     controller = PController()  # the article's parameters
-    return [Case(f"target at x={x} px", (x,), controller(Target(float(x), 240.0, 500.0)))
-            for x in _data()["target_x"]]
+    return [
+        Case(f"target at x={x} px", (x,), controller(Target(float(x), 240.0, 500.0)))
+        for x in _data()["target_x"]
+    ]
 
 
 def _check_command(value, case):
@@ -51,8 +59,13 @@ def _margin_cases():
     cases = []
     for kp, fx, delay in _data()["margins"]:
         m = analysis.margins(kp, fx, delay)
-        cases.append(Case(f"kp={kp}, fx={fx}, delay={delay} s", (kp, fx, delay),
-                          (m.phase_margin_deg, m.crossover_rad_s, m.gain_margin)))
+        cases.append(
+            Case(
+                f"kp={kp}, fx={fx}, delay={delay} s",
+                (kp, fx, delay),
+                (m.phase_margin_deg, m.crossover_rad_s, m.gain_margin),
+            )
+        )
     return cases
 
 
@@ -62,7 +75,9 @@ def _check_margins(value, case):
     pm, wc, gm = (number(v) for v in value)
     e_pm, e_wc, e_gm = case.expected
     if not close(pm, e_pm, abs_tol=0.5):
-        return "phase margin off by more than 0.5 degree" + (" (degrees, not radians?)" if close(math.degrees(pm), e_pm, abs_tol=1) else "")
+        return "phase margin off by more than 0.5 degree" + (
+            " (degrees, not radians?)" if close(math.degrees(pm), e_pm, abs_tol=1) else ""
+        )
     if not close(wc, e_wc, abs_tol=0.01 * abs(e_wc)):
         return "crossover frequency off by more than 1 %"
     if not close(gm, e_gm, abs_tol=0.01 * abs(e_gm)):
@@ -71,8 +86,10 @@ def _check_margins(value, case):
 
 
 def _limit_cases():
-    return [Case(f"fx={fx} px, delay={delay} s", (fx, delay), analysis.max_stable_kp(fx, delay))
-            for fx, delay in _data()["latencies"]]
+    return [
+        Case(f"fx={fx} px, delay={delay} s", (fx, delay), analysis.max_stable_kp(fx, delay))
+        for fx, delay in _data()["latencies"]
+    ]
 
 
 def _check_limit(value, case):
@@ -85,9 +102,14 @@ def _check_limit(value, case):
 
 
 def _choice_cases():
-    return [Case(f"fx={fx} px, delay={delay} s", (fx, delay),
-                 analysis.recommended_kp(fx, delay, min_phase_margin_deg=PHASE_MARGIN_DEG))
-            for fx, delay in _data()["latencies"]]
+    return [
+        Case(
+            f"fx={fx} px, delay={delay} s",
+            (fx, delay),
+            analysis.recommended_kp(fx, delay, min_phase_margin_deg=PHASE_MARGIN_DEG),
+        )
+        for fx, delay in _data()["latencies"]
+    ]
 
 
 def _check_choice(value, case):
@@ -103,9 +125,22 @@ def _check_choice(value, case):
 
 
 TASKS = (
-    Task("03.article_command", "article_command", 2, _command_cases, _check_command,
-         forbidden=("q1course.controller.PController",)),
-    Task("03.heading_margins", "heading_margins", 3, _margin_cases, _check_margins, forbidden=_REFERENCES),
+    Task(
+        "03.article_command",
+        "article_command",
+        2,
+        _command_cases,
+        _check_command,
+        forbidden=("q1course.controller.PController",),
+    ),
+    Task(
+        "03.heading_margins",
+        "heading_margins",
+        3,
+        _margin_cases,
+        _check_margins,
+        forbidden=_REFERENCES,
+    ),
     Task("03.max_stable_kp", "max_stable_kp", 2, _limit_cases, _check_limit, forbidden=_REFERENCES),
     Task("03.choose_kp", "choose_kp", 3, _choice_cases, _check_choice, forbidden=_REFERENCES),
 )

@@ -29,22 +29,35 @@ def _data():
 def _pair_problem(value, expected, what):
     if not isinstance(value, list) or len(value) != 2 or any(number(v) is None for v in value):
         return f"returned {describe(value)}; a tuple {what} of two finite numbers was expected"
-    if not all(close(number(v), e, abs_tol=1e-9 * max(1.0, abs(e))) for v, e in zip(value, expected)):
+    if not all(
+        close(number(v), e, abs_tol=1e-9 * max(1.0, abs(e))) for v, e in zip(value, expected)
+    ):
         return f"{what} differs from the kinematics by more than 1e-9"
     return None
 
 
 def _wheel_cases():
-    return [Case(f"v={v} m/s, w={w} rad/s, r={r} m, b={b} m", (v, w, r, b), loop.wheel_speeds(Twist(v, w), r, b))
-            for v, w, r, b in _data()["wheel_speeds"]]
+    return [
+        Case(
+            f"v={v} m/s, w={w} rad/s, r={r} m, b={b} m",
+            (v, w, r, b),
+            loop.wheel_speeds(Twist(v, w), r, b),
+        )
+        for v, w, r, b in _data()["wheel_speeds"]
+    ]
 
 
 def _twist_cases():
     cases = []
     for left, right, r, b in _data()["body_twist"]:
         twist = loop.body_twist(left, right, r, b)
-        cases.append(Case(f"left={left}, right={right} rad/s, r={r} m, b={b} m", (left, right, r, b),
-                          (twist.linear_x, twist.angular_z)))
+        cases.append(
+            Case(
+                f"left={left}, right={right} rad/s, r={r} m, b={b} m",
+                (left, right, r, b),
+                (twist.linear_x, twist.angular_z),
+            )
+        )
     return cases
 
 
@@ -69,7 +82,9 @@ class _Remote:
         fields = value.get("fields") if isinstance(value, dict) and "__object__" in value else None
         speeds = [number((fields or {}).get(k)) for k in ("linear_x", "angular_z")]
         if not fields or any(s is None for s in speeds):
-            raise _Broken(f"frame {self.frame}: returned {describe(value)}; a Twist of finite numbers was expected")
+            raise _Broken(
+                f"frame {self.frame}: returned {describe(value)}; a Twist of finite numbers was expected"
+            )
         return Twist(*speeds)
 
 
@@ -81,7 +96,10 @@ def _frames(caller):
 
 
 def _episode_cases():
-    return [Case(f"{scenario} start, seed {seed}", (scenario, seed)) for scenario, seed in _data()["episodes"]["starts"]]
+    return [
+        Case(f"{scenario} start, seed {seed}", (scenario, seed))
+        for scenario, seed in _data()["episodes"]["starts"]
+    ]
 
 
 def _run_episodes(task, caller):
@@ -95,12 +113,20 @@ def _run_episodes(task, caller):
         problem = None if status == "ok" else f"creating {task.function}() failed: {value}"
         if problem is None:
             scenario, seed = case.args
-            with sim.World(seed=seed, scenario=scenario, width=settings["width"], height=settings["height"]) as world, \
-                    _frames(caller) as call:
+            with (
+                sim.World(
+                    seed=seed, scenario=scenario, width=settings["width"], height=settings["height"]
+                ) as world,
+                _frames(caller) as call,
+            ):
                 try:
                     duration = settings.get("durations", {}).get(scenario, settings["duration"])
-                    episode = loop.follow(world, controller=_Remote(call), duration=duration,
-                                          camera_hz=settings["camera_hz"])
+                    episode = loop.follow(
+                        world,
+                        controller=_Remote(call),
+                        duration=duration,
+                        camera_hz=settings["camera_hz"],
+                    )
                     problem = judge(episode, settings["camera_hz"])
                 except _Broken as error:
                     problem = str(error)
@@ -112,12 +138,28 @@ def _run_episodes(task, caller):
 
 
 TASKS = (
-    Task("04.wheel_speeds", "wheel_speeds", 2, _wheel_cases,
-         lambda value, case: _pair_problem(value, case.expected, "(left, right)"),
-         forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist")),
-    Task("04.body_twist", "body_twist", 2, _twist_cases,
-         lambda value, case: _pair_problem(value, case.expected, "(linear_x, angular_z)"),
-         forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist")),
-    Task("04.stop_at_ball", "StopAtBall", 4, _episode_cases, forbidden=("q1course.controller.PController",),
-         run=_run_episodes),
+    Task(
+        "04.wheel_speeds",
+        "wheel_speeds",
+        2,
+        _wheel_cases,
+        lambda value, case: _pair_problem(value, case.expected, "(left, right)"),
+        forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist"),
+    ),
+    Task(
+        "04.body_twist",
+        "body_twist",
+        2,
+        _twist_cases,
+        lambda value, case: _pair_problem(value, case.expected, "(linear_x, angular_z)"),
+        forbidden=("q1course.kinematics.wheel_speeds", "q1course.kinematics.body_twist"),
+    ),
+    Task(
+        "04.stop_at_ball",
+        "StopAtBall",
+        4,
+        _episode_cases,
+        forbidden=("q1course.controller.PController",),
+        run=_run_episodes,
+    ),
 )

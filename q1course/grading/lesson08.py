@@ -55,9 +55,14 @@ def _reference(settings, events):
 
 
 def _stream_cases(group):
-    return [Case(stream["label"], (stream["settings"], stream["events"]),
-                 _reference(stream["settings"], stream["events"]))
-            for stream in _data()["streams"][group]]
+    return [
+        Case(
+            stream["label"],
+            (stream["settings"], stream["events"]),
+            _reference(stream["settings"], stream["events"]),
+        )
+        for stream in _data()["streams"][group]
+    ]
 
 
 def _twist_of(value):
@@ -74,9 +79,14 @@ def _step_problem(got, expected, previous, settings, t, dt, stopped):
         return "the output breaks the speed limits (clamp)"
     if stopped and (v, w) != (0.0, 0.0):
         return "the output is not zero while the e-stop is latched"
-    if previous is not None and not stopped and (
-            abs(v - previous[0]) > settings["max_linear_accel"] * dt + TOLERANCE or
-            abs(w - previous[1]) > settings["max_angular_accel"] * dt + TOLERANCE):
+    if (
+        previous is not None
+        and not stopped
+        and (
+            abs(v - previous[0]) > settings["max_linear_accel"] * dt + TOLERANCE
+            or abs(w - previous[1]) > settings["max_angular_accel"] * dt + TOLERANCE
+        )
+    ):
         return "the output changes faster than the acceleration limits allow"
     if not all(close(a, b, abs_tol=TOLERANCE) for a, b in zip(got, expected)):
         return "the output differs from the rules in the task (by more than 1e-9)"
@@ -109,8 +119,10 @@ def _play(task, caller):
                 continue
             got = _twist_of(value)
             if got is None:
-                problem = (f"event {index} (step at t = {t:g} s): returned {describe(value)}; "
-                           f"a Twist of finite numbers was expected")
+                problem = (
+                    f"event {index} (step at t = {t:g} s): returned {describe(value)}; "
+                    f"a Twist of finite numbers was expected"
+                )
                 break
             dt = 0.0 if last_t is None else t - last_t
             reason = _step_problem(got, next(outputs), previous, settings, t, dt, stopped)
@@ -148,8 +160,10 @@ class _RemoteLayer:
             raise _Broken(f"frame {self.frame}: {value}")
         got = _twist_of(value)
         if got is None:
-            raise _Broken(f"frame {self.frame}: returned {describe(value)}; a Twist of finite "
-                          f"numbers was expected")
+            raise _Broken(
+                f"frame {self.frame}: returned {describe(value)}; a Twist of finite "
+                f"numbers was expected"
+            )
         return Twist(*got)
 
 
@@ -158,15 +172,19 @@ def _judge(episode, settings, fault, camera_hz):
     t = episode.time - episode.time[0]
     v, w = episode.linear_x, episode.angular_z
     if np.any(np.abs(v) > settings["max_linear"] + TOLERANCE) or np.any(
-            np.abs(w) > settings["max_angular"] + TOLERANCE):
+        np.abs(w) > settings["max_angular"] + TOLERANCE
+    ):
         return "a command on the wheels broke the speed limits"
     dt = np.diff(t)
     if np.any(np.abs(np.diff(v)) > settings["max_linear_accel"] * dt + TOLERANCE) or np.any(
-            np.abs(np.diff(w)) > settings["max_angular_accel"] * dt + TOLERANCE):
+        np.abs(np.diff(w)) > settings["max_angular_accel"] * dt + TOLERANCE
+    ):
         return "the wheels' command jumped faster than the acceleration limits"
     start, end = fault["start"], fault["start"] + fault["duration"]
-    ramp = (settings["max_linear"] / settings["max_linear_accel"]
-            + settings["max_angular"] / settings["max_angular_accel"])
+    ramp = (
+        settings["max_linear"] / settings["max_linear_accel"]
+        + settings["max_angular"] / settings["max_angular_accel"]
+    )
     # Frame times are the physics clock's (whole steps), so keep half a frame off the end.
     held = (t >= start + settings["timeout"] + ramp + 2 / camera_hz) & (t < end - 0.5 / camera_hz)
     if not held.any():
@@ -177,8 +195,10 @@ def _judge(episode, settings, fault, camera_hz):
         return "the robot never moved before the fault (a fresh command must pass)"
     if math.isinf(fault["duration"]):
         last = t >= t[-1] - 1.0
-        moved = math.hypot(episode.robot_x[last][-1] - episode.robot_x[last][0],
-                           episode.robot_y[last][-1] - episode.robot_y[last][0])
+        moved = math.hypot(
+            episode.robot_x[last][-1] - episode.robot_x[last][0],
+            episode.robot_y[last][-1] - episode.robot_y[last][0],
+        )
         if moved > 0.01:
             return f"the robot still moved {100 * moved:.0f} cm in the last second (ground truth)"
     elif not np.any(v[t >= end] != 0):
@@ -192,8 +212,13 @@ def _simulation_cases():
 
 
 def _controller(width):
-    p = params.load().replace("simple_controller", kp=0.01 * 640 / width, image_width=width,
-                              image_center_x=width / 2, center_tolerance=30.0 * width / 640)
+    p = params.load().replace(
+        "simple_controller",
+        kp=0.01 * 640 / width,
+        image_width=width,
+        image_center_x=width / 2,
+        center_tolerance=30.0 * width / 640,
+    )
     return p.controller()
 
 
@@ -203,22 +228,36 @@ def _run_simulation(task, caller):
     passed, failures = 0, []
     for number_, case in enumerate(cases, 1):
         (run,) = case.args
-        fault = {"start": run["start"],
-                 "duration": math.inf if run["duration"] is None else run["duration"]}
+        fault = {
+            "start": run["start"],
+            "duration": math.inf if run["duration"] is None else run["duration"],
+        }
         status, value = caller(FUNCTION, (setting["settings"],), instantiate=True)
         if status == "missing":
             return Outcome(0, len(cases), value)
         problem = None if status == "ok" else f"drive(settings) failed: {value}"
         if problem is None:
-            controller = faults.Silence(_controller(setting["width"]), fault["start"],
-                                        fault["duration"], setting["camera_hz"], run["label"])
-            with sim.World(seed=run["seed"], scenario=run["scenario"], width=setting["width"],
-                           height=setting["height"]) as world:
+            controller = faults.Silence(
+                _controller(setting["width"]),
+                fault["start"],
+                fault["duration"],
+                setting["camera_hz"],
+                run["label"],
+            )
+            with sim.World(
+                seed=run["seed"],
+                scenario=run["scenario"],
+                width=setting["width"],
+                height=setting["height"],
+            ) as world:
                 try:
-                    episode = loop.follow(world, controller=controller,
-                                          duration=run["episode_seconds"],
-                                          camera_hz=setting["camera_hz"],
-                                          safety=_RemoteLayer(caller, setting["settings"]))
+                    episode = loop.follow(
+                        world,
+                        controller=controller,
+                        duration=run["episode_seconds"],
+                        camera_hz=setting["camera_hz"],
+                        safety=_RemoteLayer(caller, setting["settings"]),
+                    )
                     problem = _judge(episode, setting["settings"], fault, setting["camera_hz"])
                 except _Broken as error:
                     problem = str(error)
@@ -233,11 +272,24 @@ _FORBIDDEN = ("q1course.safety.SafetyLayer",)
 
 TASKS = (
     Task("08.clamp", FUNCTION, 2, lambda: _stream_cases("clamp"), forbidden=_FORBIDDEN, run=_play),
-    Task("08.acceleration", FUNCTION, 3, lambda: _stream_cases("acceleration"),
-         forbidden=_FORBIDDEN, run=_play),
-    Task("08.watchdog", FUNCTION, 3, lambda: _stream_cases("watchdog"), forbidden=_FORBIDDEN,
-         run=_play),
+    Task(
+        "08.acceleration",
+        FUNCTION,
+        3,
+        lambda: _stream_cases("acceleration"),
+        forbidden=_FORBIDDEN,
+        run=_play,
+    ),
+    Task(
+        "08.watchdog",
+        FUNCTION,
+        3,
+        lambda: _stream_cases("watchdog"),
+        forbidden=_FORBIDDEN,
+        run=_play,
+    ),
     Task("08.estop", FUNCTION, 2, lambda: _stream_cases("estop"), forbidden=_FORBIDDEN, run=_play),
-    Task("08.in_the_loop", FUNCTION, 3, _simulation_cases, forbidden=_FORBIDDEN,
-         run=_run_simulation),
+    Task(
+        "08.in_the_loop", FUNCTION, 3, _simulation_cases, forbidden=_FORBIDDEN, run=_run_simulation
+    ),
 )

@@ -267,13 +267,22 @@ class Cgroup:
         unified = _CGROUP_ROOT / "cgroup.controllers"
         try:
             if unified.exists() and {"memory", "pids"} <= set(unified.read_text().split()):
-                self._make(_CGROUP_ROOT / name, {"memory.max": limits.total_memory_bytes,
-                                                 "memory.swap.max": 0,
-                                                 "pids.max": limits.processes})
+                self._make(
+                    _CGROUP_ROOT / name,
+                    {
+                        "memory.max": limits.total_memory_bytes,
+                        "memory.swap.max": 0,
+                        "pids.max": limits.processes,
+                    },
+                )
             elif (_CGROUP_ROOT / "memory").is_dir() and (_CGROUP_ROOT / "pids").is_dir():
-                self._make(_CGROUP_ROOT / "memory" / name,
-                           {"memory.limit_in_bytes": limits.total_memory_bytes,
-                            "memory.memsw.limit_in_bytes": limits.total_memory_bytes})
+                self._make(
+                    _CGROUP_ROOT / "memory" / name,
+                    {
+                        "memory.limit_in_bytes": limits.total_memory_bytes,
+                        "memory.memsw.limit_in_bytes": limits.total_memory_bytes,
+                    },
+                )
                 self._make(_CGROUP_ROOT / "pids" / name, {"pids.max": limits.processes})
         except OSError:
             self.remove()

@@ -38,7 +38,12 @@ def draw(spec):
     if isinstance(background, dict):
         top, bottom = (np.array(_bgr(c), float) for c in background["gradient"])
         ramp = np.linspace(0.0, 1.0, height)[:, None, None]
-        image = np.broadcast_to(top + (bottom - top) * ramp, (height, width, 3)).round().astype(np.uint8).copy()
+        image = (
+            np.broadcast_to(top + (bottom - top) * ramp, (height, width, 3))
+            .round()
+            .astype(np.uint8)
+            .copy()
+        )
     else:
         image = np.full((height, width, 3), _bgr(background), np.uint8)
     for shape in spec.get("shapes", []):
@@ -51,7 +56,9 @@ def draw(spec):
             cv2.rectangle(image, (x0, y0), (x1, y1), colour, -1)
         elif "ellipse" in shape:
             cx, cy, ax, ay, angle = shape["ellipse"]
-            cv2.ellipse(image, (int(cx), int(cy)), (int(ax), int(ay)), float(angle), 0, 360, colour, -1)
+            cv2.ellipse(
+                image, (int(cx), int(cy)), (int(ax), int(ay)), float(angle), 0, 360, colour, -1
+            )
         else:
             raise ValueError(f"unknown shape {shape!r}")
     for specks in spec.get("specks", []):

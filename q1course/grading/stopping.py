@@ -25,9 +25,13 @@ def judge(episode, camera_hz):
     facing it within :data:`FACING_RAD`, and the ball moved no more than :data:`PUSH_M`.
     """
     last = max(1, int(round(FINAL_SECONDS * camera_hz)))
-    moved = math.hypot(episode.robot_x[-1] - episode.robot_x[-last], episode.robot_y[-1] - episode.robot_y[-last])
+    moved = math.hypot(
+        episode.robot_x[-1] - episode.robot_x[-last], episode.robot_y[-1] - episode.robot_y[-last]
+    )
     turned = abs(math.remainder(episode.robot_yaw[-1] - episode.robot_yaw[-last], 2 * math.pi))
-    pushed = math.hypot(episode.ball_x[-1] - episode.ball_x[0], episode.ball_y[-1] - episode.ball_y[0])
+    pushed = math.hypot(
+        episode.ball_x[-1] - episode.ball_x[0], episode.ball_y[-1] - episode.ball_y[0]
+    )
     if pushed > PUSH_M:
         return f"pushed the ball {100 * pushed:.0f} cm: it must stop before touching it"
     if episode.distance[-1] > NEAR_M:

@@ -8,10 +8,10 @@ data decoded from JSON) with the case and explains a failure without revealing t
 
 import importlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 LESSONS = {
     "01_hsv_segmentation": "q1course.grading.lesson01",
