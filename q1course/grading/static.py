@@ -5,9 +5,11 @@ shows the kernel a student edition of q1course, :mod:`.edition`, where those fun
 This pass explains the honest mistake in the feedback ("`red_mask` calls q1course.vision.hsv_mask,
 which is what it should implement") and is the only check for forbidden names *outside* q1course
 (``cv2.cvtColor`` for ``bgr_to_hsv``): it follows the names a graded function really uses (its own
-code plus the notebook-level functions, assignments and imports it reaches), aliases, and lookups it
-cannot read (a computed ``getattr``, ``__dict__``, ``vars()``, ``sys.modules[...]``) into the module
-of a forbidden name. Code run through ``exec`` or built at run time is beyond it.
+code plus the notebook-level functions, assignments and imports it reaches, the containers it
+stores them in, and the student's own ``*.py`` files it imports), aliases, modules imported by name
+(``importlib.import_module``, ``__import__``), and lookups it cannot read (a computed ``getattr``,
+``__dict__``, ``vars()``, ``sys.modules[...]``) into the module of a forbidden name. Code run
+through ``exec`` or built at run time is beyond it (INSTRUCTORS.md lists what remains open).
 """
 
 import ast
