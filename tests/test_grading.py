@@ -563,6 +563,13 @@ def test_a_sandbox_cgroup_caps_memory_and_processes_of_all_its_processes_togethe
     finally:
         group.remove()
     assert not group.available
+    # A worker killed before it removed its group: the batch removes it, and what is in it.
+    left = sandbox.Cgroup(limits)
+    sleeper = subprocess.Popen(left.prefix() + ["sleep", "60"])
+    time.sleep(0.5)
+    sandbox.remove_cgroups_of(os.getpid())
+    assert sleeper.wait(timeout=10) == -signal.SIGKILL
+    assert not any(folder.exists() for folder in left.folders)
 
 
 # -- reading code with ast ----------------------------------------------------------------

@@ -280,6 +280,10 @@ def _run_worker(notebook, lesson, limits):
         # Anything the worker left behind in its own process group. The kernel's sandbox dies with
         # the worker (bwrap --die-with-parent), and with it everything the notebook started.
         _kill_group(process.pid)
+        if not limits.get("no_sandbox"):
+            from . import sandbox
+
+            sandbox.remove_cgroups_of(process.pid)
         if failure is None:
             try:
                 result = json.loads(result_path.read_text())

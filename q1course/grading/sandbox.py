@@ -313,7 +313,7 @@ class Cgroup:
 
     def remove(self):
         """SIGKILL every process still in the groups, then remove them."""
-        for _ in range(50):
+        for _ in range(200):  # up to 10 s: a loaded machine may take a while to reap them
             left = self.pids()
             for pid in left:
                 with contextlib.suppress(OSError):
@@ -325,6 +325,17 @@ class Cgroup:
             if not self.folders:
                 return
             time.sleep(0.05)
+
+
+def remove_cgroups_of(pid):
+    """Remove the cgroups a worker ``pid`` made (and kill what is left in them): the batch's
+    clean-up after a worker it had to kill, which could not remove its own."""
+    for hierarchy in (_CGROUP_ROOT, _CGROUP_ROOT / "memory", _CGROUP_ROOT / "pids"):
+        with contextlib.suppress(OSError):
+            for folder in hierarchy.glob(f"q1grade-{int(pid)}-*"):
+                group = Cgroup.__new__(Cgroup)
+                group.folders = [folder]
+                group.remove()
 
 
 def lock(folder):
