@@ -11,6 +11,7 @@ import csv
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import socket
@@ -178,10 +179,11 @@ def test_fixture_scores_what_it_should(graded, student):
 
 def test_feedback_never_shows_hidden_expected_values(graded):
     _, feedback, _ = graded
-    secrets = set()
+    secrets, labels = set(), set()
     for lesson in LESSONS:
         for task in tasks_of(lesson):
             for case in task.cases():
+                labels.add(case.label)
                 values = (
                     case.expected if isinstance(case.expected, (list, tuple)) else [case.expected]
                 )
@@ -190,8 +192,16 @@ def test_feedback_never_shows_hidden_expected_values(graded):
                         secrets |= {repr(value), f"{value:.3f}", f"{value:.4g}"}
     assert secrets
     for student, text in feedback.items():
+        # The reasons and notes, not the points columns (an IoU of 0.5 is also half a point).
+        said = "\n".join(
+            re.sub(r"^\S+\s+[-0-9.]+ / [0-9]+\s*", "", line)
+            for line in text.splitlines()
+            if not line.startswith("TOTAL ")
+        )
+        for label in sorted(labels, key=len, reverse=True):  # public inputs ("ball 0.4 m away")
+            said = said.replace(label, "")
         for secret in secrets:
-            assert secret not in text, (student, secret)
+            assert secret not in said, (student, secret)
 
 
 def test_a_notebook_over_its_time_limit_costs_what_is_left(tmp_path):
