@@ -6,10 +6,12 @@ must score and why) with ``--jobs 2``; the tests then read its gradebook and fee
 """
 
 import ast
+import base64
 import csv
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import socket
@@ -17,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+import zlib
 from pathlib import Path
 
 import nbformat
@@ -30,6 +33,17 @@ ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "tests" / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 import make_fixtures  # noqa: E402 - the fixtures' own constants (port, canary name)
+
+
+def sandbox_cgroup_available():
+    from q1course.grading import sandbox
+
+    group = sandbox.Cgroup()
+    try:
+        return group.available
+    finally:
+        group.remove()
+
 
 EXPECTED = json.loads((FIXTURES / "expected.json").read_text())
 # Tight, for the fixtures (their loops and hangs wait this long), with a margin for a loaded machine.
@@ -81,10 +95,12 @@ def _grade_everything(root):
     course, tight = root / "course", root / "fixtures"
     course.mkdir()
     tight.mkdir()
-    (course / "solution").symlink_to(ROOT / "solutions")
-    (course / "exercise").symlink_to(ROOT / "exercises")
+    # Copies, not links: the batch refuses symbolic links in a submissions folder.
+    skip = shutil.ignore_patterns(".ipynb_checkpoints")
+    shutil.copytree(ROOT / "solutions", course / "solution", ignore=skip)
+    shutil.copytree(ROOT / "exercises", course / "exercise", ignore=skip)
     for folder in sorted((FIXTURES / "submissions").iterdir()):
-        ((tight if "loop" in folder.name else course) / folder.name).symlink_to(folder)
+        shutil.copytree(folder, (tight if "loop" in folder.name else course) / folder.name)
     out = str(root / "gradebook.csv")
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
@@ -163,10 +179,11 @@ def test_fixture_scores_what_it_should(graded, student):
 
 def test_feedback_never_shows_hidden_expected_values(graded):
     _, feedback, _ = graded
-    secrets = set()
+    secrets, labels = set(), set()
     for lesson in LESSONS:
         for task in tasks_of(lesson):
             for case in task.cases():
+                labels.add(case.label)
                 values = (
                     case.expected if isinstance(case.expected, (list, tuple)) else [case.expected]
                 )
@@ -175,8 +192,16 @@ def test_feedback_never_shows_hidden_expected_values(graded):
                         secrets |= {repr(value), f"{value:.3f}", f"{value:.4g}"}
     assert secrets
     for student, text in feedback.items():
+        # The reasons and notes, not the points columns (an IoU of 0.5 is also half a point).
+        said = "\n".join(
+            re.sub(r"^\S+\s+[-0-9.]+ / [0-9]+\s*", "", line)
+            for line in text.splitlines()
+            if not line.startswith("TOTAL ")
+        )
+        for label in sorted(labels, key=len, reverse=True):  # public inputs ("ball 0.4 m away")
+            said = said.replace(label, "")
         for secret in secrets:
-            assert secret not in text, (student, secret)
+            assert secret not in said, (student, secret)
 
 
 def test_a_notebook_over_its_time_limit_costs_what_is_left(tmp_path):
@@ -275,6 +300,107 @@ def test_submissions_are_found_by_folder_or_file_and_matched_by_metadata_or_name
     assert set(unplaced) == {tmp_path / "ann" / "notes.ipynb", tmp_path / "bob.ipynb"}
 
 
+def _fifo_and_links(root, victim):
+    """A submissions folder where mallory, eve and spy link to what is not theirs."""
+    (root / "victim.ipynb").write_bytes(victim)
+    (root / "mallory").mkdir()
+    (root / "mallory" / "01_hsv_segmentation.ipynb").symlink_to("../victim.ipynb")
+    (root / "mallory" / "02_centroid.ipynb").symlink_to(root.parent / "secret")
+    os.mkfifo(root / "mallory" / "03_p_control_analysis.ipynb")
+    (root.parent / "private-cases").mkdir()
+    (root / "eve").symlink_to(root.parent / "private-cases")
+    (root / "spy").symlink_to(".")
+    os.mkfifo(root / "fifo.ipynb")
+    (root.parent / "secret").write_text("TOP SECRET instructor key")
+
+
+def test_links_fifos_and_devices_in_the_submissions_are_never_followed(tmp_path):
+    root = tmp_path / "subs"
+    root.mkdir()
+    victim = nbformat.writes(nbformat.v4.new_notebook()).encode()
+    _fifo_and_links(root, victim)
+    refused = []
+    students, unplaced = batch.discover(root, refused)  # returns: the FIFOs are never opened
+    assert sorted(students) == ["mallory", "victim"] and students["mallory"] == {}
+    assert {p.name for p, _ in refused} == {
+        "01_hsv_segmentation.ipynb",
+        "02_centroid.ipynb",
+        "03_p_control_analysis.ipynb",
+        "eve",
+        "spy",
+        "fifo.ipynb",
+    }
+    with pytest.raises(batch.NotAFile):
+        batch.read_submitted(root / "mallory" / "02_centroid.ipynb")
+    with pytest.raises(batch.NotAFile):
+        batch.read_submitted(root / "mallory" / "03_p_control_analysis.ipynb")
+    with pytest.raises(batch.NotAFile, match="larger"):
+        batch.read_submitted(root / "victim.ipynb", limit=10)
+
+
+def test_the_worker_reads_no_link_and_quotes_nothing_of_a_file(tmp_path):
+    from q1course.grading import worker
+
+    (tmp_path / "secret").write_text("TOP SECRET instructor key")
+    (tmp_path / "link.ipynb").symlink_to(tmp_path / "secret")
+    (tmp_path / "notjson.ipynb").write_text("TOP SECRET instructor key")
+    for name in ("link.ipynb", "notjson.ipynb"):
+        result = worker.grade_notebook(tmp_path / name, "02_centroid", jail=False)
+        reasons = {t["reason"] for t in result["tasks"].values()}
+        assert all(t["points"] == 0 for t in result["tasks"].values())
+        assert len(reasons) == 1 and "SECRET" not in reasons.pop()
+    folder, work = tmp_path / "student", tmp_path / "work"
+    folder.mkdir()
+    work.mkdir()
+    (folder / "data.csv").write_text("1,2\n")
+    (folder / "key").symlink_to(tmp_path / "secret")
+    (folder / "others").symlink_to(tmp_path)
+    os.mkfifo(folder / "pipe")
+    worker._working_copy(folder, work, [])
+    assert sorted(p.name for p in work.rglob("*")) == ["data.csv"]
+
+
+def test_two_entries_of_one_student_stop_the_batch_naming_both(tmp_path):
+    (tmp_path / "victim").mkdir()
+    (tmp_path / "victim" / "01_hsv_segmentation.ipynb").write_text("{}")
+    (tmp_path / "victim.ipynb").write_text("{}")
+    with pytest.raises(ValueError, match=r"victim and .*victim\.ipynb"):
+        batch.discover(tmp_path)
+    with pytest.raises(SystemExit):
+        batch.main([str(tmp_path), "--out", str(tmp_path / "g.csv")])
+    assert not (tmp_path / "g.csv").exists()
+
+
+def test_unsafe_student_names_are_refused_and_formulas_never_reach_the_gradebook(tmp_path):
+    root = tmp_path / "subs"
+    root.mkdir()
+    for name in ("=cmd|' -C calc'!A0", "x" * 243, "+1", "@sum", "ann", "José-2.b"):
+        (root / f"{name}.ipynb").write_text("{}")
+    refused = []
+    students, _ = batch.discover(root, refused)
+    assert sorted(students) == ["José-2.b", "ann"]
+    assert len(refused) == 4
+    out = tmp_path / "g.csv"
+    batch.write_gradebook(out, {"=x": {"student": "=x", "total": "1"}}, [])
+    assert _gradebook(out) == {"'=x": {"student": "'=x", "total": "1"}}
+
+
+def test_a_feedback_file_that_cannot_be_written_costs_that_student_only(tmp_path, monkeypatch):
+    submissions = _three_students(tmp_path / "subs")
+    out = tmp_path / "gradebook.csv"
+    monkeypatch.setattr(batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson))
+    real = batch._atomic_write
+
+    def failing(path, write, mode=0o644):
+        if Path(path).name == "bob.txt":
+            raise OSError(36, "File name too long")
+        return real(path, write, mode)
+
+    monkeypatch.setattr(batch, "_atomic_write", failing)
+    assert batch.main([str(submissions), "--out", str(out)]) == 0
+    assert sorted(_gradebook(out)) == ["ann", "bob", "cem"]
+
+
 # -- the JSON wire ------------------------------------------------------------------------
 def test_wire_round_trips_plain_data_and_arrays_exactly():
     from q1course.vision import Target
@@ -294,7 +420,7 @@ def test_wire_round_trips_plain_data_and_arrays_exactly():
     assert math.isnan(decoded["nan"])
     assert decoded["target"] == {
         "__object__": "Target",
-        "fields": {"x": 1.0, "y": 2.0, "area": 3.0},
+        "fields": {"x": 1.0, "y": 2.0, "area": 3.0, "stamp": None},
     }
 
 
@@ -315,6 +441,145 @@ def test_wire_keeps_no_live_object_so_a_lying_eq_has_nothing_to_work_with():
         flat = decoded[0] if isinstance(decoded, list) else decoded
         assert flat["__object__"] in ("Liar", "Anything") and flat["fields"] is None
         assert decoded != 1.0
+
+
+def _wire_array(raw, dtype, shape):
+    data = base64.b64encode(zlib.compress(raw, 9)).decode("ascii")
+    return {"__ndarray__": {"dtype": dtype, "shape": shape, "data": data}}
+
+
+def test_a_compressed_bomb_or_a_mismatched_array_is_refused_before_it_inflates():
+    bomb = _wire_array(bytes(1 << 30), "|u1", [1 << 30])  # 1 GiB of zeros: about 1 MB packed
+    assert len(bomb["__ndarray__"]["data"]) < 2 << 20
+    with pytest.raises(ValueError, match="larger than"):
+        prelude.decode(bomb)
+    small = bytes(64)
+    for dtype, shape, raw in [
+        ("|u1", [8], small),  # more data than the shape holds
+        ("|u1", [0], small),  # an empty array with data (zlib's max_length 0 is no limit)
+        ("<f8", [100], small),  # less data than the shape holds
+        ("|O", [8], small),  # objects
+        ("|u1", [-8], small),
+        ("|u1", "8", small),
+    ]:
+        with pytest.raises(ValueError):
+            prelude.decode(_wire_array(raw, dtype, shape))
+    spec = _wire_array(small, "|u1", [64])
+    spec["__ndarray__"]["data"] = base64.b64encode(b"not zlib").decode()
+    with pytest.raises(ValueError):
+        prelude.decode(spec)
+    assert prelude.decode(_wire_array(small, "|u1", [8, 8])).shape == (8, 8)
+    assert prelude.decode(_wire_array(b"", "<f4", [0, 3])).shape == (0, 3)
+
+
+def test_a_check_that_raises_on_a_returned_value_fails_that_case_only():
+    from q1course.grading.tasks import UNREADABLE, run_cases
+
+    task = next(t for t in tasks_of("03_p_control_analysis") if t.function == "choose_kp")
+    answers = iter([1e200] + [None] * 100)
+
+    def caller(name, args, timeout=None):
+        value = next(answers)
+        if value is None:  # the right answer for the other cases
+            from q1course import analysis
+
+            value = analysis.recommended_kp(*args, min_phase_margin_deg=60.0)
+        return "ok", value
+
+    outcome = run_cases(task, caller)
+    assert outcome.passed == outcome.total - 1 and UNREADABLE in outcome.reason
+
+
+def test_exercise_03_forbids_the_loops_its_task_asks_for():
+    report = _report(
+        "import control as ct\nfrom q1course import analysis",
+        "def heading_margins(kp, fx, delay):\n"
+        "    gm, pm, _, _, wc, _ = ct.stability_margins(analysis.heading_loop(kp, fx, delay))\n"
+        "    return pm, wc, gm",
+    )
+    task = next(t for t in tasks_of("03_p_control_analysis") if t.function == "heading_margins")
+    assert static.uses_of("heading_margins", task.forbidden, report) == [
+        "q1course.analysis.heading_loop"
+    ]
+    from q1course.grading.edition import hidden_names
+
+    assert {"heading_loop", "closed_loop", "sampled_heading_loop"} <= hidden_names(
+        "03_p_control_analysis"
+    )["q1course.analysis"]
+
+
+def test_every_output_counts_against_the_budget_and_a_call_sends_one_result(tmp_path):
+    from q1course.grading.kernel import Session
+
+    mime = prelude.MIME
+    cells = [
+        "from IPython.display import publish_display_data\n"
+        f"for _ in range(24):\n    publish_display_data({{{mime!r}: 'x' * 3_000_000}})",
+        "raise ValueError('y' * 1_500_000)",
+        "def f(x):\n    return x + 1",
+        f"def g(x):\n    publish_display_data({{{mime!r}: 'forged'}})\n    return x",
+    ]
+    notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
+    session = Session(notebook, tmp_path, 30, 10, time.monotonic() + 120)
+    try:
+        notes = session.start()
+        assert [n.split(" printed")[0] for n in notes] == ["cell 1", "cell 2"]
+        assert session.call("f", [1]) == ("ok", 2)
+        assert session.call("g", [1])[0] == "error"
+        assert session.call("f", [2]) == ("ok", 3)
+    finally:
+        session.dispose()
+
+
+@pytest.mark.skipif(
+    os.geteuid() != 0 or not sandbox_cgroup_available(), reason="cgroups need root here"
+)
+def test_a_sandbox_cgroup_caps_memory_and_processes_of_all_its_processes_together():
+    from q1course.grading import sandbox
+
+    # Four processes of 48 MB each: within any per-process limit, over the group's 128 MB.
+    limits = sandbox.Limits(total_memory_bytes=128 << 20, processes=8)
+    group = sandbox.Cgroup(limits)
+    assert group.available
+    hog = (
+        "import os, time\n"
+        "def fill():\n"
+        "    block = bytearray(48 << 20)\n    block[::4096] = b'x' * len(block[::4096])\n"
+        "    time.sleep(2)\n    return block\n"
+        "kids = []\n"
+        "for _ in range(3):\n"
+        "    pid = os.fork()\n"
+        "    if pid == 0:\n        fill()\n        os._exit(0)\n"
+        "    kids.append(pid)\n"
+        "fill()\n"
+        "print(1 + sum(os.waitpid(kid, 0)[1] == 0 for kid in kids))"
+    )
+    forks = (
+        "import os, sys, time\nmade = 0\n"
+        "for _ in range(20):\n"
+        "    try:\n        pid = os.fork()\n    except OSError:\n        break\n"
+        "    if pid == 0:\n        time.sleep(3)\n        os._exit(0)\n    made += 1\n"
+        "print(made)"
+    )
+    try:
+        run = subprocess.run(group.prefix() + [sys.executable, "-c", hog], capture_output=True)
+        assert int(run.stdout or 0) < 4  # the OOM killer took at least one of them
+        run = subprocess.run(group.prefix() + [sys.executable, "-c", forks], capture_output=True)
+        assert int(run.stdout) < 8
+        adj = subprocess.run(
+            group.prefix() + ["cat", "/proc/self/oom_score_adj"], capture_output=True
+        )
+        assert adj.stdout.strip() == b"1000"
+    finally:
+        group.remove()
+    assert not group.available
+    # A worker killed before it removed its group: the batch removes it, and what is in it.
+    left = sandbox.Cgroup(limits)
+    sleeper = subprocess.Popen(left.prefix() + ["sleep", "60"])
+    time.sleep(0.5)
+    sandbox.remove_cgroups_of(os.getpid())
+    assert sleeper.wait(timeout=10) == -signal.SIGKILL
+    assert not any(folder.exists() for folder in left.folders)
 
 
 # -- reading code with ast ----------------------------------------------------------------
@@ -529,6 +794,57 @@ def test_honest_code_is_not_flagged(name, sources):
     )
 
 
+HSV_FORBIDDEN = next(t for t in tasks_of("01_hsv_segmentation") if t.function == "bgr_to_hsv")
+HSV_FORBIDDEN = HSV_FORBIDDEN.forbidden
+
+
+@pytest.mark.parametrize(
+    "sources",
+    [
+        [
+            "import cv2",
+            "OPS = {}",
+            "OPS['convert'] = cv2.cvtColor",
+            "def bgr_to_hsv(b, g, r):\n    return OPS['convert'](b, 40)",
+        ],
+        [
+            "import cv2",
+            "OPS = []",
+            "OPS.append(cv2.cvtColor)",
+            "def bgr_to_hsv(b, g, r):\n    return OPS[0](b, 40)",
+        ],
+        [
+            "import importlib",
+            "def bgr_to_hsv(b, g, r):\n    return importlib.import_module('cv2').cvtColor(b, 40)",
+        ],
+        ["def bgr_to_hsv(b, g, r):\n    return __import__('cv2').cvtColor(b, 40)"],
+        [
+            "import importlib\nname = 'c' + 'v2'",
+            "def bgr_to_hsv(b, g, r):\n    return importlib.import_module(name).cvtColor(b, 40)",
+        ],
+        ["from cv2 import cvtColor as bgr_to_hsv"],
+    ],
+)
+def test_stored_and_imported_by_name_forbidden_calls_are_flagged(sources):
+    assert static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, _report(*sources))
+
+
+def test_the_students_own_python_files_are_read_too(tmp_path):
+    (tmp_path / "helper.py").write_text(
+        "import cv2\n\ndef convert(b, g, r):\n    return cv2.cvtColor(b, 40)\n"
+    )
+    (tmp_path / "honest.py").write_text("def convert(b, g, r):\n    return (b, g, r)\n")
+    for cell in ("from helper import convert as bgr_to_hsv", "from helper import *"):
+        notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(cell)])
+        report = static.analyse(notebook, tmp_path)
+        found = static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, report)
+        assert found == ["cv2.cvtColor (in helper.py)"], cell
+    notebook = nbformat.v4.new_notebook(
+        cells=[nbformat.v4.new_code_cell("from honest import convert as bgr_to_hsv")]
+    )
+    assert static.uses_of("bgr_to_hsv", HSV_FORBIDDEN, static.analyse(notebook, tmp_path)) == []
+
+
 def test_ipython_magics_do_not_stop_the_static_pass():
     report = _report("%matplotlib inline\nimport numpy as np", "def f(x):\n    return np.sum(x)")
     assert report.unparsable == [] and "f" in report.top_level
@@ -663,7 +979,9 @@ def test_expected_answers_agree_with_closed_forms_and_numpy():
     for case in tasks["03.max_stable_kp"].cases():
         fx, tau = case.args
         assert case.expected == pytest.approx(math.pi / (2 * tau * fx), rel=2e-3)
-    assert PHASE_MARGIN_DEG == 60.0  # the course's design rule (lesson 03b); pi / 6 below is its closed form
+    assert (
+        PHASE_MARGIN_DEG == 60.0
+    )  # the course's design rule (lesson 03b); pi / 6 below is its closed form
     for case in tasks["03.choose_kp"].cases():
         fx, tau, *asked = case.args  # the margin asked for, when a case passes one
         margin = math.radians(90 - (asked[0] if asked else PHASE_MARGIN_DEG))
@@ -991,7 +1309,7 @@ def test_regrading_one_student_keeps_everyone_else(tmp_path, monkeypatch):
     before = _gradebook(out)
     only_bob = tmp_path / "resubmitted"
     only_bob.mkdir()
-    (only_bob / "bob").symlink_to(submissions / "bob")
+    shutil.copytree(submissions / "bob", only_bob / "bob")
     monkeypatch.setattr(
         batch, "_run_worker", lambda notebook, lesson, limits: _fake_result(lesson, 1.0)
     )
