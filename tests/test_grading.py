@@ -483,7 +483,8 @@ def test_a_check_that_raises_on_a_returned_value_fails_that_case_only():
         if value is None:  # the right answer for the other cases
             from q1course import analysis
 
-            value = analysis.recommended_kp(*args, min_phase_margin_deg=60.0)
+            fx, delay, *asked = args  # a case may ask for another margin than the course's 60
+            value = analysis.recommended_kp(fx, delay, min_phase_margin_deg=(asked or [60.0])[0])
         return "ok", value
 
     outcome = run_cases(task, caller)

@@ -4,6 +4,7 @@ the grader's own JSON wire format)."""
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,8 @@ def test_solution_full_marks_exercise_zero(tmp_path):
     for name, folder in (("solution", "solutions"), ("exercise", "exercises")):
         (tmp_path / "submissions" / name).mkdir(parents=True)
         notebook = f"{LESSON}.ipynb"
-        (tmp_path / "submissions" / name / notebook).symlink_to(ROOT / folder / notebook)
+        # a copy: the grader follows no links in a submissions folder
+        shutil.copy(ROOT / folder / notebook, tmp_path / "submissions" / name / notebook)
     out = tmp_path / "gradebook.csv"
     assert (
         batch.main(

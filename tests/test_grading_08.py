@@ -4,6 +4,7 @@ or ramp also shows in other tasks' streams, which exercise every rule at once; a
 or latch shows only where it should), graded in one batch like tests/test_grading.py."""
 
 import csv
+import shutil
 
 import nbformat
 import pytest
@@ -66,8 +67,9 @@ def graded(tmp_path_factory):
     root = tmp_path_factory.mktemp("grade08")
     submissions = root / "submissions"
     submissions.mkdir()
-    (submissions / "solution.ipynb").symlink_to(SOLUTION)
-    (submissions / "exercise.ipynb").symlink_to(ROOT / "exercises" / f"{LESSON}.ipynb")
+    # copies: the grader follows no links in a submissions folder
+    shutil.copy(SOLUTION, submissions / "solution.ipynb")
+    shutil.copy(ROOT / "exercises" / f"{LESSON}.ipynb", submissions / "exercise.ipynb")
     for student, (old, new) in WRONG.items():
         nbformat.write(_variant(old, new), str(submissions / f"{student}.ipynb"))
     out = root / "gradebook.csv"
