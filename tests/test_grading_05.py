@@ -1,13 +1,13 @@
 """Exercise 05 grades: the solution scores full marks, the blank exercise 0, wrong answers lose."""
 
-import csv
 import shutil
 from pathlib import Path
 
 import nbformat
 import pytest
+from _grading import grade
 
-from q1course.grading import batch, lesson05
+from q1course.grading import lesson05
 
 ROOT = Path(__file__).resolve().parent.parent
 NAME = "05_robustness_and_data"
@@ -49,12 +49,7 @@ def gradebook(tmp_path_factory):
         assert len(hits) == 1, task_id
         hits[0].source = hits[0].source.replace(right, wrong)
         _student(subs, task_id.replace(".", "_"), notebook)
-    out = root / "gradebook.csv"
-    assert batch.main([str(subs), "--out", str(out), "--jobs", "2", "--lessons", NAME]) == 0
-    with open(out, newline="") as handle:
-        rows = {row["student"]: row for row in csv.DictReader(handle)}
-    feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return rows, feedback
+    return grade(subs, "--lessons", NAME)
 
 
 def test_solution_scores_full_marks(gradebook):

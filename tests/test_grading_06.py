@@ -1,15 +1,15 @@
 """Exercise 06 graded end to end: the solution scores full marks, the blank exercise zero, and a
 notebook with one deliberate mistake per task loses that task's points; plus the checks alone."""
 
-import csv
 import json
 from pathlib import Path
 
 import nbformat
 import pytest
+from _grading import grade
 
 from q1course import fast, vision
-from q1course.grading import batch, lesson06, prelude
+from q1course.grading import lesson06, prelude
 
 ROOT = Path(__file__).resolve().parent.parent
 NAME = "06_roi_tracker.ipynb"
@@ -39,12 +39,7 @@ def graded(tmp_path_factory):
     (subs / "solution" / NAME).write_bytes((ROOT / "solutions" / NAME).read_bytes())
     (subs / "exercise" / NAME).write_bytes((ROOT / "exercises" / NAME).read_bytes())
     _wrong_notebook(subs / "wrong" / NAME)
-    out = root / "gradebook.csv"
-    assert batch.main([str(subs), "--out", str(out), "--jobs", "2", "--lessons", "06"]) == 0
-    with open(out, newline="") as handle:
-        rows = {row["student"]: row for row in csv.DictReader(handle)}
-    feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return rows, feedback
+    return grade(subs, "--lessons", "06")
 
 
 def test_solution_scores_full_marks(graded):

@@ -2,15 +2,15 @@
 kernels; a deliberately wrong answer to each task loses that task's points (in process, through
 the grader's own JSON wire format)."""
 
-import csv
 import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _grading import grade
 
-from q1course.grading import batch, prelude
+from q1course.grading import prelude
 from q1course.grading.tasks import tasks_of
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -24,16 +24,8 @@ def test_solution_full_marks_exercise_zero(tmp_path):
         notebook = f"{LESSON}.ipynb"
         # a copy: the grader follows no links in a submissions folder
         shutil.copy(ROOT / folder / notebook, tmp_path / "submissions" / name / notebook)
-    out = tmp_path / "gradebook.csv"
-    assert (
-        batch.main(
-            [str(tmp_path / "submissions"), "--out", str(out), "--jobs", "2", "--lessons", LESSON]
-        )
-        == 0
-    )
-    with open(out, newline="") as handle:
-        rows = {row["student"]: row for row in csv.DictReader(handle)}
-    feedback = (tmp_path / "gradebook_feedback" / "solution.txt").read_text()
+    rows, feedbacks = grade(tmp_path / "submissions", "--lessons", LESSON)
+    feedback = feedbacks["solution"]
     for task in tasks_of(LESSON):
         assert float(rows["solution"][task.id]) == task.points, feedback
         assert float(rows["exercise"][task.id]) == 0

@@ -3,14 +3,13 @@ exercise zero, and a layer that breaks one rule loses points on that rule's task
 or ramp also shows in other tasks' streams, which exercise every rule at once; a missing watchdog
 or latch shows only where it should), graded in one batch like tests/test_grading.py."""
 
-import csv
 import shutil
 
 import nbformat
 import pytest
+from _grading import grade
 from test_grading import ROOT
 
-from q1course.grading import batch
 from q1course.grading.tasks import tasks_of
 
 LESSON = "08_engineering"
@@ -72,12 +71,7 @@ def graded(tmp_path_factory):
     shutil.copy(ROOT / "exercises" / f"{LESSON}.ipynb", submissions / "exercise.ipynb")
     for student, (old, new) in WRONG.items():
         nbformat.write(_variant(old, new), str(submissions / f"{student}.ipynb"))
-    out = root / "gradebook.csv"
-    assert batch.main([str(submissions), "--out", str(out), "--jobs", "2", "--lessons", "08"]) == 0
-    with open(out, newline="") as handle:
-        rows = {row["student"]: row for row in csv.DictReader(handle)}
-    feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return rows, feedback
+    return grade(submissions, "--lessons", "08")
 
 
 def test_the_solution_scores_full_marks_and_the_exercise_zero(graded):

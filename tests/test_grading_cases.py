@@ -9,10 +9,9 @@ rules are about (the speed switch at exactly 30 px, the 60 degree design rule), 
 cleaning mistakes the issue names.
 """
 
-import csv
-
 import nbformat
 import pytest
+from _grading import grade
 from _mistakes import (
     FIRST_CASE_FAILS_OTHERWISE,
     MISTAKES,
@@ -22,7 +21,6 @@ from _mistakes import (
     write_notebook,
 )
 
-from q1course.grading import batch
 from q1course.grading.tasks import tasks_of
 
 _BY_NAME = {m.name: m for m in MISTAKES}
@@ -65,12 +63,7 @@ def graded(tmp_path_factory):
     )
     (submissions / "subclasses_the_reference").mkdir()
     nbformat.write(notebook, str(submissions / "subclasses_the_reference" / "08_engineering.ipynb"))
-    out = root / "gradebook.csv"
-    assert batch.main([str(submissions), "--out", str(out), "--jobs", "2"]) == 0
-    with open(out, newline="") as handle:
-        rows = {row["student"]: row for row in csv.DictReader(handle)}
-    feedback = {p.stem: p.read_text() for p in (root / "gradebook_feedback").glob("*.txt")}
-    return rows, feedback
+    return grade(submissions)
 
 
 @pytest.mark.parametrize("student", sorted(NOTEBOOKS))
