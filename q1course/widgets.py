@@ -18,7 +18,7 @@ import numpy as np
 
 from q1course import _checks, learned, vision, viz
 
-_SLIDER = {"style": {"description_width": "110px"}, "layout": ipywidgets.Layout(width="460px")}
+_SLIDER = {"style": {"description_width": "110px"}, "layout": {"width": "460px"}}
 
 
 class HSVExplorer:
@@ -116,8 +116,8 @@ class HSVExplorer:
         )
 
     def _repr_mimebundle_(self, include=None, exclude=None):
-        # One output, three forms: a live frontend shows the widget, HTML without widget state
-        # and nbviewer fall back to the PNG, nbval and terminals read the text.
+        # One output, three forms: a live frontend shows the widget; nbconvert's HTML without
+        # widget state shows the PNG (the start thresholds); nbval and terminals read the text.
         bundle = self.box._repr_mimebundle_(include=include, exclude=exclude)
         bundle["text/plain"] = repr(self)
         bundle["image/png"] = base64.b64encode(self.image.value).decode("ascii")

@@ -55,19 +55,23 @@ def test_it_starts_at_the_article_thresholds_and_shows_their_mask(frames):
 def test_moving_a_slider_redraws_the_mask_of_the_new_thresholds(frames):
     explorer = widgets.hsv_explorer(frames, crop=(slice(200, 300), slice(260, 380)))
     explorer.scene.value = "dim"
-    before = explorer.image.value
+    frame, before = frames["dim"], explorer.image.value
     assert "no target" in explorer.readout.value  # V >= 100 misses the dim ball
-    explorer.value.value = (20, 255)
-    explorer.hue_bands[1].value = (150, 179)
-    frame = frames["dim"]
-    expected = _article_mask(frame.bgr, [(0, 10), (150, 179)], (100, 255), (20, 255))
-    assert np.count_nonzero(expected) > 1000
+    explorer.value.set_state({"value": [20, 255]})  # what a browser's slider sends
+    expected = _article_mask(frame.bgr, [(0, 10), (160, 179)], (100, 255), (20, 255))
     np.testing.assert_array_equal(explorer.mask, expected)
     assert explorer.image.value != before
+    assert "IoU with the ball 1.00" in explorer.readout.value
     overlay = viz.mask_overlay(frame.bgr, expected, frame.ball)
     np.testing.assert_array_equal(_shown(explorer)[:, 120:], overlay[200:300, 260:380])
-    assert vision.find_target(frame.bgr, explorer.ranges) is not None
-    assert "IoU with the ball 1.00" in explorer.readout.value
+
+    explorer.hue_bands[0].value = (1, 10)  # most of this ball has hue 0
+    narrower = _article_mask(frame.bgr, [(1, 10), (160, 179)], (100, 255), (20, 255))
+    assert 0 < np.count_nonzero(narrower) < np.count_nonzero(expected) / 2
+    np.testing.assert_array_equal(explorer.mask, narrower)
+    overlay = viz.mask_overlay(frame.bgr, narrower, frame.ball)
+    np.testing.assert_array_equal(_shown(explorer)[:, 120:], overlay[200:300, 260:380])
+    assert explorer.ranges == (((1, 100, 20), (10, 255, 255)), ((160, 100, 20), (179, 255, 255)))
 
 
 def test_the_scene_menu_switches_the_frame(frames):
