@@ -96,8 +96,12 @@ def _check_count(name, value, minimum=1):
     return int(value)
 
 
-class _Labeller:
-    """Segmentation rendering of the robot camera: (object id, object type) per pixel."""
+class Labeller:
+    """Exact labels of what the robot camera sees now, from MuJoCo's segmentation rendering.
+
+    ``masks()`` gives the ball's mask and each look-alike prop's in view (uint8 0/255, the
+    camera's size); ``close()`` frees the renderer.
+    """
 
     def __init__(self, world):
         import mujoco  # loaded already by the world, with the right OpenGL backend
@@ -125,7 +129,14 @@ class _Labeller:
 
 
 def frames(
-    n, seed=0, factors=randomize.FACTORS, width=640, height=480, absent_fraction=0.2, splits=None
+    n,
+    seed=0,
+    factors=randomize.FACTORS,
+    width=640,
+    height=480,
+    absent_fraction=0.2,
+    splits=None,
+    chance=1.0,
 ):
     """Render ``n`` randomised, labelled frames (a generator of :class:`Frame`).
 
@@ -144,6 +155,8 @@ def frames(
     splits : str or None
         ``None`` splits the frames by :data:`SPLITS` (fixed by ``seed``); a split name gives every
         frame that split (``"test"`` draws the held-out conditions).
+    chance : float
+        Probability that each factor is on in a scene (:func:`q1course.randomize.draw`).
     """
     from q1course import sim
 
@@ -156,15 +169,14 @@ def frames(
         raise ValueError(f"splits must be None or one of {tuple(SPLITS)}, got {splits!r}")
     names = _splits(n, seed) if splits is None else [splits] * n
     with sim.World(seed=0, width=width, height=height) as world:
-        labeller = _Labeller(world)
+        labeller = Labeller(world)
         try:
             for i in range(n):
                 rng = np.random.default_rng([seed, i])
                 world.reset(int(rng.integers(2**31)))
                 split = "test" if names[i] == "test" else "train"
-                conditions = randomize.randomize(
-                    world, rng, factors, split=split, ball_present=rng.random() >= absent_fraction
-                )
+                present = rng.random() >= absent_fraction
+                conditions = randomize.randomize(world, rng, factors, split, present, chance)
                 bgr = conditions.camera(world.render())
                 ball, props = labeller.masks()
                 yield Frame(bgr, ball, props, conditions, str(names[i]), i)
@@ -191,6 +203,7 @@ def generate(
     height=480,
     absent_fraction=0.2,
     progress=False,
+    chance=1.0,
 ):
     """Write ``n`` labelled frames to ``out_dir`` as PNG images and COCO JSON, one file per split.
 
@@ -206,6 +219,7 @@ def generate(
                 "description": "Q1 course synthetic red-ball frames",
                 "seed": int(seed),
                 "factors": list(factors),
+                "chance": float(chance),
             },
             "images": [],
             "annotations": [],
@@ -213,7 +227,7 @@ def generate(
         }
         for name in SPLITS
     }
-    stream = frames(n, seed, factors, width, height, absent_fraction)
+    stream = frames(n, seed, factors, width, height, absent_fraction, chance=chance)
     if progress:
         from tqdm import tqdm
 
@@ -316,6 +330,13 @@ def main(argv=None):
         choices=randomize.FACTORS,
         help="factors to randomise (default all)",
     )
+    gen.add_argument(
+        "--chance",
+        type=float,
+        default=1.0,
+        help="probability each factor is on in a scene (default 1: all at once; the shipped "
+        "model trained on 0.5)",
+    )
     train = sub.add_parser("train", help="train the learned detector and export it to ONNX")
     train.add_argument(
         "--data",
@@ -343,6 +364,7 @@ def main(argv=None):
             args.width,
             args.height,
             progress=True,
+            chance=args.chance,
         )
         for name, path in paths.items():
             print(f"{name}: {path}")

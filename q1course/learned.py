@@ -29,8 +29,16 @@ from q1course._checks import mask as mask_of
 MODEL_PATH = ASSETS / "learned" / "ball_mlp.onnx"
 """The shipped model (built by ``q1course data train`` with :data:`TRAINING`)."""
 
-TRAINING = {"n": 300, "seed": 0, "hidden": (20,), "samples_per_frame": 500, "max_iter": 40}
-"""How the shipped model was built: frames rendered, seed, layer sizes, pixels per frame, epochs."""
+TRAINING = {
+    "n": 600,
+    "seed": 0,
+    "chance": 0.5,
+    "hidden": (32,),
+    "samples_per_frame": 500,
+    "max_iter": 60,
+}
+"""How the shipped model was built: frames rendered, seed, the chance each randomised factor is on
+in a frame (:func:`q1course.randomize.draw`), layer sizes, pixels sampled per frame, epochs."""
 
 WORK_WIDTH = 240
 """Frames are classified at this width (height in proportion): 7x fewer pixels than 640x480."""
@@ -57,6 +65,9 @@ FEATURES = (
 
 _MIN_AREA = 30.0  # blob area in pixels at 640x480 below which nothing is reported (scaled by size)
 _THRESHOLD = 0.5  # ball probability at which a pixel counts as ball
+_MAX_ASPECT = 1.05  # the widest blob, over its height, that can be the ball (1: a disc)
+_MAX_FILL = 0.85  # the most of its bounding box the ball's blob fills (a cut disc: 0.843)
+_MAX_TOP = 0.7  # how much of its width a ball's top 5 % of rows may span (a disc's: 0.44)
 
 
 def _work_size(shape):
@@ -131,9 +142,12 @@ class LearnedDetector:
         The ONNX model (bytes, or a file path).
     threads : int
         onnxruntime's intra-op threads (1 keeps the other core free; 2 is faster alone).
+    shape_check : bool
+        Report only blobs shaped like the ball (:func:`plausible_ball`); ``False`` for the
+        largest blob whatever its shape, as the article does.
     """
 
-    def __init__(self, model=MODEL_PATH, threads=1):
+    def __init__(self, model=MODEL_PATH, threads=1, shape_check=True):
         if isinstance(model, (str, Path)):
             path = Path(model)
             if not path.exists():
@@ -144,6 +158,7 @@ class LearnedDetector:
         if not isinstance(model, bytes):
             raise TypeError(f"model must be ONNX bytes or a file path, got {type(model).__name__}")
         self.model_bytes = model
+        self.shape_check = bool(shape_check)
         self._session = _session(model, threads)
         self._input = self._session.get_inputs()[0].name
         outputs = [o.name for o in self._session.get_outputs()]
@@ -168,24 +183,67 @@ class LearnedDetector:
         return small
 
     def find_target(self, bgr):
-        """The ball's centroid and area like :func:`q1course.vision.find_target`, or ``None``."""
+        """The ball's centroid and area like :func:`q1course.vision.find_target`, or ``None``.
+
+        The largest blob wins, as in the article, but with ``shape_check`` only among blobs
+        shaped like the ball (:func:`plausible_ball`).
+        """
         small = self._small_mask(bgr)
         scale = bgr.shape[1] / small.shape[1]
         min_area = _MIN_AREA * bgr.shape[0] * bgr.shape[1] / (640 * 480) / scale**2
-        contour, area = vision._largest_blob(small, min_area)
-        if contour is None:
-            return None
-        center = vision.centroid(contour)
-        if center is None:
-            return None
-        # Pixel centres: x_small + 0.5 spans scale pixels of the full frame.
-        return vision.Target(
-            x=float((center[0] + 0.5) * scale - 0.5),
-            y=float((center[1] + 0.5) * scale - 0.5),
-            area=float(area * scale**2),
-        )
+        contours, _ = cv2.findContours(small, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        for contour in sorted(contours, key=cv2.contourArea, reverse=True):
+            area = cv2.contourArea(contour)
+            if area < min_area:
+                break
+            center = vision.centroid(contour)
+            if center is None:
+                continue
+            # Pixel centres: x_small + 0.5 spans scale pixels of the full frame.
+            x, y = ((c + 0.5) * scale - 0.5 for c in center)
+            if self.shape_check and not plausible_ball(contour, small.shape):
+                continue
+            return vision.Target(x=float(x), y=float(y), area=float(area * scale**2))
+        return None
 
     __call__ = find_target
+
+
+def plausible_ball(contour, shape):
+    """Could this blob be the ball's silhouette: a disc, perhaps cut by straight edges?
+
+    A sphere images as a disc from any pose of the camera (tilted or not). Occluders stand on
+    the floor and cut it with vertical edges, which take width and leave its height; the image's
+    borders cut it too. So the ball's blob
+
+    * is round on top: its top rows are narrow (a dome), unless the image's top cuts it (judged
+      on blobs 16 px tall or more);
+    * is never wider than tall, unless the image's top or bottom cuts it;
+    * fills at most 0.843 of its bounding box (a disc cut once by a straight line; 0.785 uncut),
+      judged only away from the image's borders, which may cut it more than once.
+
+    Floors and walls seen through a colour threshold have a straight top edge or are wide;
+    boxes fill their bounding box. Blobs under 8 px tall pass: their outline is too coarse.
+
+    Parameters
+    ----------
+    contour : ndarray
+        An outer contour as ``cv2.findContours`` returns it.
+    shape : tuple
+        The mask's ``(height, width)``, pixels.
+    """
+    x, y, width, height = cv2.boundingRect(contour)
+    if height < 8:
+        return True
+    points = contour.reshape(-1, 2)
+    top = points[points[:, 1] <= y + 0.05 * height, 0]
+    if y > 0 and height >= 16 and top.max() - top.min() + 1 > _MAX_TOP * width:
+        return False
+    cut_across = y == 0 or y + height >= shape[0]  # by the image's top or bottom
+    if not cut_across and width - 1 > _MAX_ASPECT * (height + 1):  # +-1: pixel outlines
+        return False
+    inside = not cut_across and x > 0 and x + width < shape[1]
+    return not inside or cv2.contourArea(contour) <= _MAX_FILL * width * height
 
 
 class ArticleDetector:
@@ -340,11 +398,13 @@ def build(data=None, n=None, seed=0, out=None, progress=False):
     if data is not None:
         frames = dataset.load(data, "train")
     else:
-        frames = dataset.frames(TRAINING["n"] if n is None else n, seed, splits="train")
+        n = TRAINING["n"] if n is None else n
+        frames = dataset.frames(n, seed, splits="train", chance=TRAINING["chance"])
     if progress:
         from tqdm import tqdm
 
-        frames = tqdm(frames, unit="frame", file=sys.stderr, desc="frames")
+        total = len(frames) if data is not None else n
+        frames = tqdm(frames, total=total, unit="frame", file=sys.stderr, desc="frames")
     start = time.perf_counter()
     model = train(list(frames), seed=seed)
     out = MODEL_PATH if out is None else Path(out)
@@ -467,8 +527,8 @@ class LoopRound:
 class _Recorder:
     """A detector for ``loop.follow`` that also keeps the frames it got wrong (with their truth)."""
 
-    def __init__(self, world, detector, conditions, tolerance=8.0, min_visible=20):
-        self.world, self.detector, self.conditions = world, detector, conditions
+    def __init__(self, labeller, detector, conditions, tolerance=8.0, min_visible=20):
+        self.labeller, self.detector, self.conditions = labeller, detector, conditions
         self.tolerance, self.min_visible = tolerance, min_visible
         self.failures, self.frames = [], 0
 
@@ -477,8 +537,9 @@ class _Recorder:
 
         seen = self.conditions.camera(bgr)
         target = self.detector.find_target(seen)
-        truth = self.world.ball_mask()  # the world is still at the frame's instant
-        frame = data.Frame(seen, truth, {}, self.conditions, "train", self.frames)
+        # The world is still at the frame's instant: the labels are the frame's, props included.
+        ball, props = self.labeller.masks()
+        frame = data.Frame(seen, ball, props, self.conditions, "train", self.frames)
         self.frames += 1
         area = frame.ball_area
         if area == 0:
@@ -500,9 +561,10 @@ def data_loop(
     seed=0,
     duration=6.0,
     camera_hz=10.0,
-    max_added=40,
+    per_episode=4,
     width=320,
     height=240,
+    chance=TRAINING["chance"],
     **training,
 ):
     """The article's data loop at small scale: deploy, record the failures, retrain, repeat.
@@ -511,7 +573,8 @@ def data_loop(
     with the article's controller) in fixed randomised worlds, the same every round and never
     trained on. Then it deploys the model in ``episodes`` fresh randomised worlds, keeps the
     camera frames where it was wrong against the simulator's ground truth, adds up to
-    ``max_added`` of them (evenly spread) to the training set and retrains with the same seed.
+    ``per_episode`` of each episode's (evenly spread: a robot that lost the ball stands still and
+    sees the same frame again and again) to the training set and retrains with the same seed.
 
     Parameters
     ----------
@@ -526,10 +589,12 @@ def data_loop(
         training.
     duration, camera_hz : float
         Length (simulated seconds) and camera rate (Hz) of each episode.
-    max_added : int
-        Most failure frames added per round.
+    per_episode : int
+        Most failure frames added from one episode.
     width, height : int
         The episodes' camera size in pixels.
+    chance : float
+        How often each randomised factor is on in a world (:func:`q1course.randomize.draw`).
     **training
         Passed to :func:`train` (``hidden``, ``samples_per_frame``, ``max_iter``).
 
@@ -539,19 +604,20 @@ def data_loop(
         The last round's ONNX model.
     history : list of LoopRound
     """
-    from q1course import loop, randomize, sim
+    from q1course import data, loop, randomize, sim
 
     training_set = list(frames)
     model = train(training_set, seed=seed, **training)
     history = []
     with sim.World(seed=0, width=width, height=height) as world:
+        labeller = data.Labeller(world)
 
         def run(detector, key, episode):
             # One closed-loop episode in the randomised world drawn from (seed, key, episode).
             rng = np.random.default_rng([seed, key, episode])
             world.reset(int(rng.integers(2**31)))
-            conditions = randomize.randomize(world, rng, split="train")
-            recorder = _Recorder(world, detector, conditions)
+            conditions = randomize.randomize(world, rng, split="train", chance=chance)
+            recorder = _Recorder(labeller, detector, conditions)
             loop.follow(world, detector=recorder, duration=duration, camera_hz=camera_hz)
             return recorder
 
@@ -570,9 +636,10 @@ def data_loop(
             if round_ == rounds:
                 break
             # Deployed in fresh worlds; what it gets wrong there joins the training set.
-            failures = [f for e in range(episodes) for f in run(detector, round_ + 1, e).failures]
-            if failures:
-                step = max(1, math.ceil(len(failures) / max_added))
-                training_set += failures[::step][:max_added]
-                model = train(training_set, seed=seed, **training)
+            for e in range(episodes):
+                failures = run(detector, round_ + 1, e).failures
+                step = max(1, math.ceil(len(failures) / per_episode))
+                training_set += failures[::step][:per_episode]
+            model = train(training_set, seed=seed, **training)
+        labeller.close()
     return model, history

@@ -181,7 +181,7 @@ def _check_factors(factors):
     return factors
 
 
-def draw(rng, factors=FACTORS, split="train", ball_present=True):
+def draw(rng, factors=FACTORS, split="train", ball_present=True, chance=1.0):
     """Draw the conditions of one scene.
 
     Parameters
@@ -192,9 +192,13 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
         Which of :data:`FACTORS` to randomise; the others keep the default world's value.
     split : str
         ``"train"`` draws everything except :data:`HELD_OUT`; ``"test"`` draws the held-out light
-        colour always (when ``light_colour`` is on) and the held-out floor half the time.
+        colour always (when ``light_colour`` is on, whatever ``chance``) and the held-out floor
+        half the time.
     ball_present : bool
         False puts the ball behind the robot, out of view.
+    chance : float
+        Probability, 0..1, that each factor of ``factors`` is randomised in this scene (else it
+        keeps the default): 1 turns them all on at once, 0.5 mixes mild scenes with compound ones.
 
     Returns
     -------
@@ -206,6 +210,7 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
             f"got {type(rng).__name__}"
         )
     factors = _check_factors(factors)
+    chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
     test = split == "test"
@@ -228,6 +233,10 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True):
     distance, bearing = rng.uniform(0.35, 2.4), rng.uniform(-math.radians(22), math.radians(22))
     seed = int(rng.integers(2**31))
     on = set(factors)
+    if chance < 1:  # drawn last, so chance=1 leaves every value above as it always was
+        on = {f for f in factors if rng.random() < chance}
+        if test and "light_colour" in factors:
+            on.add("light_colour")  # every test scene is under the held-out light
     default = Conditions()
     return Conditions(
         colour_temperature=float(temperature)
@@ -375,14 +384,16 @@ def apply(world, conditions):
     return conditions
 
 
-def randomize(world, rng, factors=FACTORS, split="train", ball_present=True, **overrides):
+def randomize(
+    world, rng, factors=FACTORS, split="train", ball_present=True, chance=1.0, **overrides
+):
     """Draw a scene's conditions (see :func:`draw`), override some, and apply them to ``world``.
 
     Parameters
     ----------
     world : sim.World
     rng : numpy.random.Generator
-    factors, split, ball_present
+    factors, split, ball_present, chance
         As for :func:`draw`.
     **overrides
         Fields of :class:`Conditions` to set instead of drawing them, e.g. ``light="back_light"``.
@@ -392,7 +403,7 @@ def randomize(world, rng, factors=FACTORS, split="train", ball_present=True, **o
     Conditions
         What was applied; ``conditions.camera(world.render())`` gives the camera's image.
     """
-    conditions = draw(rng, factors, split, ball_present)
+    conditions = draw(rng, factors, split, ball_present, chance)
     if overrides:
         unknown = sorted(set(overrides) - set(Conditions.__dataclass_fields__))
         if unknown:

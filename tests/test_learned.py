@@ -1,5 +1,6 @@
 """The learned detector: reproducible training, ONNX = scikit-learn, the contract, the scores."""
 
+import cv2
 import numpy as np
 import onnxruntime as ort
 import pytest
@@ -161,7 +162,7 @@ def test_data_loop_records_true_failures_and_retrains(small_frames):
         seed=3,
         duration=2.0,
         camera_hz=5.0,
-        max_added=5,
+        per_episode=5,
         width=160,
         height=120,
         **kwargs,
@@ -175,6 +176,67 @@ def test_data_loop_records_true_failures_and_retrains(small_frames):
     assert added == 0 or model != learned.train(small_frames, 3, **kwargs)  # retrained on more
 
 
+def _contour(mask):
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    (contour,) = contours
+    return contour
+
+
+def _disc(shape=(180, 240), center=(120, 90), radius=30):
+    mask = np.zeros(shape, np.uint8)
+    cv2.circle(mask, center, radius, 255, -1)
+    return mask
+
+
+def test_a_disc_and_a_cut_disc_look_like_the_ball():
+    shape = (180, 240)
+    disc = _disc()
+    assert learned.plausible_ball(_contour(disc), shape)
+    for cut in (100, 120, 135):  # an occluder's vertical edge leaves 83 %, 50 %, 25 % of the width
+        hidden = disc.copy()
+        hidden[:, :cut] = 0
+        assert learned.plausible_ball(_contour(hidden), shape), cut
+    near = _disc(center=(120, 150), radius=150)  # close up: cut by three sides of the image
+    assert learned.plausible_ball(_contour(near), shape)
+    far = _disc(radius=4)  # too small to judge: passes
+    assert learned.plausible_ball(_contour(far), shape)
+
+
+def test_boxes_walls_and_floors_do_not():
+    shape = (180, 240)
+    box = np.zeros(shape, np.uint8)
+    box[60:100, 100:140] = 255  # a box's face fills its bounding box
+    wall = np.zeros(shape, np.uint8)
+    wall[40:90, 30:200] = 255  # wide, straight-topped
+    floor = np.zeros(shape, np.uint8)
+    floor[100:, :] = 255  # the lower part of the image
+    for mask in (box, wall, floor):
+        assert not learned.plausible_ball(_contour(mask), shape)
+
+
+class _Given(learned.LearnedDetector):
+    """The learned detector's blob stage on a given working-resolution mask (no network)."""
+
+    def __init__(self, small, **options):
+        super().__init__(**options)
+        self.small = small
+
+    def _small_mask(self, bgr):
+        return self.small
+
+
+def test_find_target_skips_a_larger_blob_that_is_not_ball_shaped():
+    small = _disc(center=(60, 130), radius=12)  # the ball, centre (60, 130) at 240x180
+    small[20:70, 110:230] = 255  # a wall patch, ten times its area
+    frame = np.zeros((480, 640, 3), np.uint8)
+    checked = _Given(small).find_target(frame)
+    unchecked = _Given(small, shape_check=False).find_target(frame)
+    scale = 640 / 240
+    assert checked.x == pytest.approx((60 + 0.5) * scale - 0.5, abs=0.1)
+    assert checked.y == pytest.approx((130 + 0.5) * scale - 0.5, abs=0.1)
+    assert unchecked.x > 110 * scale and unchecked.y < 70 * scale  # the article's rule: largest
+
+
 def test_the_loops_recorder_judges_frames_by_the_ground_truth(detector):
     class Blind:
         def find_target(self, bgr):
@@ -182,9 +244,11 @@ def test_the_loops_recorder_judges_frames_by_the_ground_truth(detector):
 
     with sim.World(seed=5) as world:
         conditions = randomize.apply(world, Conditions(ball_distance=1.0))
-        blind = learned._Recorder(world, Blind(), conditions)
-        seeing = learned._Recorder(world, detector, conditions)
+        labeller = data.Labeller(world)
+        blind = learned._Recorder(labeller, Blind(), conditions)
+        seeing = learned._Recorder(labeller, detector, conditions)
         for recorder in (blind, seeing):
             recorder(world.render())
         assert len(blind.failures) == 1 and not seeing.failures  # the ball is in plain view
         assert np.array_equal(blind.failures[0].ball, world.ball_mask())
+        labeller.close()

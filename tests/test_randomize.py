@@ -62,6 +62,29 @@ def test_test_split_holds_the_held_out_conditions_and_train_never_draws_them():
     assert 0.3 < np.mean([c.floor == HELD_OUT["floor"] for c in test]) < 0.7
 
 
+def test_chance_switches_each_factor_on_that_often_and_keeps_its_values():
+    default = dataclasses.asdict(Conditions())
+    fields = {"intensity": "intensity", "haze": "haze", "occlusion": "occlusion", "camera": "noise"}
+    on = {factor: 0 for factor in fields}
+    n = 400
+    for seed in range(n):
+        full = randomize.draw(np.random.default_rng(seed))
+        mixed = dataclasses.asdict(randomize.draw(np.random.default_rng(seed), chance=0.5))
+        for factor, field in fields.items():
+            # Either the factor's drawn value (the same as with every factor on) or the default.
+            assert mixed[field] in (getattr(full, field), default[field])
+            on[factor] += mixed[field] != default[field]
+    for factor, count in on.items():  # binomial(400, 0.5): 4.5 standard deviations is 155..245
+        assert 155 < count < 245, (factor, count)
+    none = randomize.draw(np.random.default_rng(1), chance=0.0)
+    assert dataclasses.replace(none, ball_distance=1.5, ball_bearing=0.0, seed=0) == Conditions()
+    low, high = HELD_OUT["colour_temperature"]
+    tests = [randomize.draw(np.random.default_rng(i), split="test", chance=0.0) for i in range(20)]
+    assert all(low <= c.colour_temperature <= high for c in tests)  # the held-out light, always
+    with pytest.raises(ValueError, match="chance"):
+        randomize.draw(np.random.default_rng(0), chance=1.5)
+
+
 def test_colour_temperature_matches_the_black_body_order():
     warm, white, cool = (randomize.colour_of_temperature(k) for k in (2200, 6600, 10000))
     assert warm[0] == 1 and warm[0] > warm[1] > warm[2]  # tungsten: red > green > blue
