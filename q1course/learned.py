@@ -159,8 +159,17 @@ class LearnedDetector:
             raise TypeError(f"model must be ONNX bytes or a file path, got {type(model).__name__}")
         self.model_bytes = model
         self.shape_check = bool(shape_check)
-        self._session = _session(model, threads)
-        self._input = self._session.get_inputs()[0].name
+        try:
+            self._session = _session(model, threads)
+        except Exception as error:  # onnxruntime's own error types are not importable up front
+            raise ValueError(f"model: not a loadable ONNX model ({error})") from None
+        (expected,) = self._session.get_inputs()
+        if expected.shape[-1] != len(FEATURES):
+            raise ValueError(
+                f"model: takes {expected.shape[-1]} features per pixel, but learned.features "
+                f"gives {len(FEATURES)}; rebuild it with 'python -m q1course data train'"
+            )
+        self._input = expected.name
         outputs = [o.name for o in self._session.get_outputs()]
         self._output = "probabilities" if "probabilities" in outputs else outputs[-1]
 

@@ -151,6 +151,13 @@ def test_bad_inputs_get_clear_errors(tmp_path, detector):
         learned.load_detector(tmp_path / "none.onnx")
     with pytest.raises(ValueError, match="grayscale"):
         detector.find_target(np.zeros((48, 64), np.uint8))
+    with pytest.raises(ValueError, match="not a loadable ONNX model"):
+        learned.LearnedDetector(b"not a model")
+    X, y = np.random.default_rng(0).random((600, 3), np.float32), np.arange(600) % 2
+    three = learned._fit(X, y, seed=0, hidden=(2,), max_iter=2)
+    onx = to_onnx(three, X[:1], options={id(three[-1]): {"zipmap": False}}, target_opset=17)
+    with pytest.raises(ValueError, match="takes 3 features per pixel"):
+        learned.LearnedDetector(onx.SerializeToString())
 
 
 def test_data_loop_records_true_failures_and_retrains(small_frames):
