@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from q1course import randomize
+from q1course import _checks, randomize
 
 CATEGORIES = (
     {"id": 1, "name": "ball", "supercategory": "target"},
@@ -167,6 +167,7 @@ def frames(
         raise ValueError(f"absent_fraction must be a number in [0, 1], got {absent_fraction!r}")
     if splits is not None and splits not in SPLITS:
         raise ValueError(f"splits must be None or one of {tuple(SPLITS)}, got {splits!r}")
+    chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
     names = _splits(n, seed) if splits is None else [splits] * n
     with sim.World(seed=0, width=width, height=height) as world:
         labeller = Labeller(world)
@@ -210,6 +211,8 @@ def generate(
     Parameters are those of :func:`frames`; ``progress`` shows a tqdm bar on stderr (for the
     command line). Returns the paths of the annotation files, by split.
     """
+    _check_count("n", n)
+    chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
     out_dir = Path(out_dir)
     (out_dir / "images").mkdir(parents=True, exist_ok=True)
     (out_dir / "annotations").mkdir(exist_ok=True)
@@ -355,6 +358,13 @@ def main(argv=None):
         "--out", type=Path, default=None, help="ONNX file to write (default: the packaged model)"
     )
     args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except (TypeError, ValueError, FileNotFoundError) as error:
+        parser.error(str(error))  # the message and the usage, exit status 2; no traceback
+
+
+def _run(args):
     if args.command == "generate":
         paths = generate(
             args.n,

@@ -115,3 +115,13 @@ def test_bad_arguments(tmp_path):
         next(data.frames(1, splits="dev"))
     with pytest.raises(FileNotFoundError, match="data.generate"):
         data.load(tmp_path, "train")
+    with pytest.raises(ValueError, match="chance"):
+        data.generate(2, 0, tmp_path / "out", chance=-0.1)
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+def test_the_command_line_refuses_bad_values_without_a_traceback(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        data.main(["generate", str(tmp_path / "out"), "-n", "2", "--chance", "2"])
+    assert stop.value.code == 2
+    assert "chance must be >= 0.0 and <= 1.0, got 2.0" in capsys.readouterr().err
