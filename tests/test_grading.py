@@ -25,6 +25,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from _grading import grade
 
 from q1course.grading import batch, prelude, static
 from q1course.grading.tasks import LESSONS, tasks_of
@@ -369,6 +370,33 @@ def test_two_entries_of_one_student_stop_the_batch_naming_both(tmp_path):
     with pytest.raises(SystemExit):
         batch.main([str(tmp_path), "--out", str(tmp_path / "g.csv")])
     assert not (tmp_path / "g.csv").exists()
+
+
+def test_one_students_notebooks_put_directly_in_the_folder_are_refused_saying_the_layout(
+    tmp_path, capsys
+):
+    submissions = tmp_path / "submissions"
+    submissions.mkdir()
+    for name in ("01_hsv_segmentation", "02_centroid"):
+        shutil.copy(ROOT / "solutions" / f"{name}.ipynb", submissions)
+    (submissions / "bob.ipynb").write_text("{}")
+    out = tmp_path / "gradebook.csv"
+    with pytest.raises(SystemExit) as stopped:
+        batch.main([str(submissions), "--out", str(out)])
+    assert stopped.value.code == 2 and not out.exists()
+    said = capsys.readouterr().err
+    assert "01_hsv_segmentation.ipynb, 02_centroid.ipynb" in said and "bob" not in said
+    assert "one entry per student" in said and "SUBMISSIONS/alice/01_hsv_segmentation" in said
+    (submissions / "ann").mkdir()
+    for notebook in submissions.glob("0*.ipynb"):
+        notebook.rename(submissions / "ann" / notebook.name)
+    rows, _ = grade(submissions, "--lessons", "01,02")
+    assert sorted(rows) == ["ann", "bob"]
+    assert float(rows["ann"]["total"]) == sum(
+        task.points
+        for lesson in ("01_hsv_segmentation", "02_centroid")
+        for task in tasks_of(lesson)
+    )
 
 
 def test_unsafe_student_names_are_refused_and_formulas_never_reach_the_gradebook(tmp_path):

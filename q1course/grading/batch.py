@@ -108,6 +108,11 @@ def real_folder(path):
         return False
 
 
+def _exercise_named(student):
+    """True if a student's name starts with an exercise's (``01_hsv_segmentation``, ...)."""
+    return any(student.startswith(name) for name in LESSONS)
+
+
 def discover(root, refused=None):
     """``{student: {lesson: notebook path}}`` and a list of notebooks nobody could place.
 
@@ -115,7 +120,9 @@ def discover(root, refused=None):
     link, FIFO or device (anywhere under ``root``) and a name :data:`STUDENT_NAME` refuses are
     skipped and listed in ``refused`` as ``(path, why)``. Two entries of the same student
     (``ann.ipynb`` and ``ann/``) raise ValueError naming both: merging them would let either
-    overwrite the other's grade.
+    overwrite the other's grade. So does an entry named like an exercise (one student's
+    notebooks put directly in ``root``, or a folder per exercise): it would grade each notebook
+    as a student, and the rows it wrote would stay in the gradebook for every later run.
     """
     refused = [] if refused is None else refused
     root = Path(root)
@@ -142,6 +149,14 @@ def discover(root, refused=None):
             refused.append((entry, "not a student name (letters, digits, _ . -, 64 at most)"))
             continue
         entries.setdefault(student, []).append(entry)
+    misplaced = sorted(e.name for s, found in entries.items() if _exercise_named(s) for e in found)
+    if misplaced:
+        raise ValueError(
+            f"{root} holds entries named like exercises ({', '.join(misplaced)}), but it must "
+            "hold one entry per student: put a student's notebooks in a folder named for the "
+            "student (SUBMISSIONS/alice/01_hsv_segmentation.ipynb, ...) or submit one notebook "
+            "named for the student (SUBMISSIONS/alice.ipynb); see INSTRUCTORS.md, section 2"
+        )
     twice = {s: found for s, found in entries.items() if len(found) > 1}
     if twice:
         listed = "; ".join(" and ".join(str(p) for p in found) for found in twice.values())
