@@ -54,6 +54,52 @@ def integer(name, value, *, minimum=None, maximum=None):
     return number
 
 
+_HSV_CHANNELS = (
+    ("hue (degrees / 2 in OpenCV)", 179),
+    ("saturation", 255),
+    ("value", 255),
+)
+
+
+def hsv_ranges(name, value):
+    """``value`` as a tuple of inclusive ``(lower, upper)`` boxes of OpenCV 8-bit HSV ints.
+
+    Each bound is (H, S, V) with hue 0..179 (degrees / 2) and saturation, value 0..255, and
+    lower <= upper in every channel: an inverted box matches nothing (red's hue wrap needs two
+    boxes, like ``vision.RED``), and OpenCV's ``inRange`` would take either silently.
+    """
+    try:
+        boxes = [(tuple(lower), tuple(upper)) for lower, upper in value]
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"{name} must be a sequence of (lower, upper) HSV triples like vision.RED, "
+            f"got {value!r}"
+        ) from None
+    if not boxes:
+        raise ValueError(f"{name} must hold at least one (lower, upper) pair, got none")
+    checked = []
+    for i, box in enumerate(boxes):
+        for which, bound in zip(("lower", "upper"), box):
+            if len(bound) != 3:
+                raise ValueError(f"{name}[{i}] {which} must have 3 values (H, S, V), got {bound!r}")
+        lower, upper = (
+            tuple(
+                integer(f"{name}[{i}] {which} {channel}", v, minimum=0, maximum=top)
+                for (channel, top), v in zip(_HSV_CHANNELS, bound)
+            )
+            for which, bound in zip(("lower", "upper"), box)
+        )
+        for (channel, _), low, high in zip(_HSV_CHANNELS, lower, upper):
+            if low > high:
+                raise ValueError(
+                    f"{name}[{i}]: lower {channel} must be <= upper (an inverted box matches "
+                    f"nothing; a hue range across 179/0 takes two boxes, like vision.RED), got "
+                    f"{low} > {high}"
+                )
+        checked.append((lower, upper))
+    return tuple(checked)
+
+
 def one_of(name, value, choices):
     """``value`` if it is one of ``choices``, else ValueError listing them."""
     if value not in choices:

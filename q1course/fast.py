@@ -97,7 +97,7 @@ def hue_gap(ranges=RED):
         return None
     covered = np.zeros(180, bool)  # 8-bit OpenCV hue is 0..179
     for lower, upper in boxes:
-        covered[lower[0] : min(upper[0], 179) + 1] = True
+        covered[lower[0] : upper[0] + 1] = True
     left_out = np.flatnonzero(~covered)
     if left_out.size == 0 or left_out[-1] - left_out[0] + 1 != left_out.size:
         return None

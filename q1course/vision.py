@@ -51,24 +51,7 @@ class Target:
 def _check_ranges(ranges):
     if ranges is RED:  # the default, already valid: skip the per-frame re-checking
         return RED
-    try:
-        boxes = [
-            HSVRange(tuple(int(v) for v in lower), tuple(int(v) for v in upper))
-            for lower, upper in ranges
-        ]
-    except (TypeError, ValueError):
-        raise TypeError(
-            "ranges must be a sequence of (lower, upper) HSV triples like vision.RED, "
-            f"got {ranges!r}"
-        ) from None
-    if not boxes:
-        raise ValueError("ranges must hold at least one (lower, upper) pair, got none")
-    for box in boxes:
-        if len(box.lower) != 3 or len(box.upper) != 3:
-            raise ValueError(f"ranges: each HSV bound must have 3 values (H, S, V), got {box}")
-        if not all(0 <= v <= 255 for v in box.lower + box.upper):
-            raise ValueError(f"ranges: HSV bounds must lie in 0..255 (hue 0..179), got {box}")
-    return tuple(boxes)
+    return tuple(HSVRange(*box) for box in _checks.hsv_ranges("ranges", ranges))
 
 
 def _check_kernel_size(kernel_size):

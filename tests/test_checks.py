@@ -54,6 +54,29 @@ def test_integer():
         _checks.integer("n", 5000, minimum=16, maximum=640)
 
 
+def test_hsv_ranges_takes_valid_boxes_as_ints_and_names_what_is_wrong_in_one():
+    boxes = _checks.hsv_ranges("r", [(np.array([0, 0, 0]), [179, 255, 255]), ((5, 5, 5),) * 2])
+    assert boxes == (((0, 0, 0), (179, 255, 255)), ((5, 5, 5), (5, 5, 5)))
+    assert all(type(v) is int for box in boxes for bound in box for v in bound)
+    for wrong, message in [
+        (
+            [((0, 0, 0), (200, 255, 255))],
+            r"r\[0\] upper hue \(degrees / 2 in OpenCV\) must be an "
+            r"int >= 0 and <= 179, got 200",
+        ),
+        ([((0, 0, 0), (9, 9, 9)), ((0, 0, 0), (9, 256, 9))], r"r\[1\] upper saturation .*<= 255"),
+        ([((0, 0, -3), (9, 9, 9))], r"r\[0\] lower value must be an int >= 0 .*got -3"),
+        ([((0, 50, 0), (9, 40, 9))], r"r\[0\]: lower saturation must be <= upper .*got 50 > 40"),
+        ([((0, 0), (9, 9))], r"r\[0\] lower must have 3 values \(H, S, V\), got \(0, 0\)"),
+        ([], "r must hold at least one"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            _checks.hsv_ranges("r", wrong)
+    for wrong in ((0, 100, 100), None, [((0, 0, 0), (9.0, 9, 9))]):
+        with pytest.raises(TypeError, match=r"^r"):
+            _checks.hsv_ranges("r", wrong)
+
+
 def test_one_of_instance_of_function():
     assert _checks.one_of("mode", "stop", ("search", "stop")) == "stop"
     with pytest.raises(ValueError, match=r"mode must be one of \('search', 'stop'\), got 'spin'"):

@@ -518,6 +518,11 @@ def test_bad_min_area_raises_clear_errors(min_area, error, ball_image):
         ([((0, 100, 100), (10, 255, 300))], ValueError),  # beyond 8 bits
         ([((0, 100, 100), (10, 255, "x"))], TypeError),
         (None, TypeError),
+        ([((0, 100, 100), (200, 255, 255))], ValueError),  # hue in degrees: OpenCV's is 0..179
+        ([((0, 100, 100), (10, 256, 255))], ValueError),
+        ([((-1, 100, 100), (10, 255, 255))], ValueError),
+        ([((10, 100, 100), (0, 255, 255))], ValueError),  # lower above upper: matches nothing
+        ([((0, 100, 100), (10.5, 255, 255))], TypeError),  # a float was truncated silently
     ],
 )
 def test_bad_ranges_raise_clear_errors(ranges, error, ball_image):
