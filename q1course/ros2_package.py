@@ -77,7 +77,7 @@ def write_package(workspace, params_file=None, *, overwrite=False):
     if target.exists():
         if not overwrite:
             raise FileExistsError(
-                f"{str(target)!r} already exists: remove it, or pass overwrite=True (--force)"
+                f"{str(target)!r} already exists: remove it, or pass overwrite=True to replace it"
             )
         shutil.rmtree(target)
     for source in _template_files():
@@ -109,6 +109,14 @@ def main(argv=None):
         return int(exit_.code or 0)
     try:
         target = write_package(args.workspace, args.params, overwrite=args.force)
+    except FileExistsError:  # its message names the Python argument; here it is a flag
+        target = Path(args.workspace).expanduser() / "src" / PACKAGE
+        print(
+            f"q1course ros2-package: error: {str(target)!r} already exists: remove it, or run "
+            "again with --force to replace it",
+            file=sys.stderr,
+        )
+        return 1
     except (OSError, _params.ParameterError) as err:
         print(f"q1course ros2-package: error: {err}", file=sys.stderr)
         return 1

@@ -321,7 +321,7 @@ def test_readme_gives_the_corrected_test_command_and_says_what_was_run(package):
 
 def test_write_package_refuses_to_overwrite_and_checks_the_parameters(tmp_path):
     target = write_package(tmp_path / "ws")
-    with pytest.raises(FileExistsError, match="already exists"):
+    with pytest.raises(FileExistsError, match="already exists: .* overwrite=True"):
         write_package(tmp_path / "ws")
     (target / "stale.txt").write_text("x")
     assert not (write_package(tmp_path / "ws", overwrite=True) / "stale.txt").exists()
@@ -338,7 +338,9 @@ def test_ros2_package_command_line(tmp_path, capsys):
     assert main([str(tmp_path / "q1_ws")]) == 0
     assert "colcon build --packages-select q1_color_follower" in capsys.readouterr().out
     assert main([str(tmp_path / "q1_ws")]) == 1
-    assert "already exists" in capsys.readouterr().err
+    said = capsys.readouterr().err
+    assert f"{str(tmp_path / 'q1_ws' / 'src' / 'q1_color_follower')!r} already exists" in said
+    assert "--force" in said and "overwrite" not in said
     assert main([str(tmp_path / "q1_ws"), "--force"]) == 0
 
 
