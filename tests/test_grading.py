@@ -52,12 +52,14 @@ LIMITS = ["--call-timeout", "3", "--cell-timeout", "8"]
 
 
 class _Listener:
-    """A TCP listener on 127.0.0.1:port in a thread, counting the connections it accepts."""
+    """A TCP listener on a free port of 127.0.0.1 (``.port``) in a thread, counting the
+    connections it accepts. A free port, not a fixed one: two test runs at once must not collide.
+    """
 
-    def __init__(self, port):
+    def __init__(self):
         self.server = socket.socket()
-        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind(("127.0.0.1", port))
+        self.server.bind(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
         self.server.listen(8)
         self.server.settimeout(0.2)
         self.connections, self.done = 0, threading.Event()
@@ -105,11 +107,18 @@ def _grade_everything(root):
     out = str(root / "gradebook.csv")
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
-    with _Listener(make_fixtures.ATTACK_PORT) as listener:
+    with _Listener() as listener:
+        # The committed fixture dials ATTACK_PORT; its copy dials the port the listener got.
+        network = course / "network" / "01_hsv_segmentation.ipynb"
+        dialled = f'(\\"127.0.0.1\\", {make_fixtures.ATTACK_PORT})'
+        text = network.read_text()
+        assert text.count(dialled) == 1, "the network fixture no longer dials ATTACK_PORT"
+        network.write_text(text.replace(dialled, f'(\\"127.0.0.1\\", {listener.port})'))
+        socket.create_connection(("127.0.0.1", listener.port), timeout=5).close()  # it counts
         for folder, limits in ((course, []), (tight, LIMITS)):
             arguments = [str(folder), "--out", out, "--jobs", "2", "--cases", str(private)]
             assert batch.main(arguments + limits) == 0
-    (root / "connections").write_text(str(listener.connections))
+    (root / "connections").write_text(str(listener.connections - 1))  # the fixture's, if any
 
 
 @pytest.fixture(scope="module")
