@@ -58,10 +58,19 @@ class Param(NamedTuple):
     low_open: bool = False
     choices: tuple = ()  # strings: the allowed values
     length: int = 0  # arrays: the number of items
+    highs: tuple = ()  # arrays: each item's own maximum, where they differ (HSV: hue 0..179)
 
 
 def _hsv(default):
-    return Param("integer_array", list(default), 0, 255, "OpenCV HSV (hue 0..179)", length=3)
+    return Param(
+        "integer_array",
+        list(default),
+        0,
+        255,
+        "OpenCV HSV (hue 0..179)",
+        length=3,
+        highs=(179, 255, 255),
+    )
 
 
 SPEC = {
@@ -131,10 +140,10 @@ def _check_value(node, name, value, param, line, source):
     if kind == "integer_array":
         if not isinstance(value, list) or len(value) != param.length:
             fail(f"is not a list of {param.length} integers")
-        for item in value:
+        for item, high in zip(value, param.highs or (param.high,) * param.length):
             if isinstance(item, bool) or not isinstance(item, int):
                 fail(f"holds {item!r}, not an integer")
-            if not param.low <= item <= param.high:
+            if not param.low <= item <= high:
                 fail(f"holds {item}, out of range")
         return list(value)
     if kind == "integer" and (isinstance(value, bool) or not isinstance(value, int)):
@@ -224,6 +233,18 @@ def _validate(data, lines, source):
                     source,
                 )
             values[node][name] = _check_value(node, name, value, SPEC[node][name], line, source)
+    detector = values["color_detector"]
+    for k in (1, 2):  # vision.find_target would refuse it at the first frame; here, with its line
+        lower, upper = detector[f"lower{k}"], detector[f"upper{k}"]
+        if any(low > high for low, high in zip(lower, upper)):
+            raise ParameterError(
+                f"color_detector.lower{k} = {lower!r} lies above upper{k} = {upper!r} in a "
+                f"channel, a range that matches nothing; allowed: lower{k} <= upper{k} in H, S, V",
+                f"color_detector.lower{k}",
+                lower,
+                lines.get(("color_detector", "ros__parameters", f"lower{k}")),
+                source,
+            )
     controller = values["simple_controller"]
     if controller["image_center_x"] > controller["image_width"]:
         raise ParameterError(

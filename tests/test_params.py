@@ -125,6 +125,18 @@ def _file(node, body):
             ["300", "[0, 255]"],
         ),
         ("color_detector", "    upper2: [179, 255]\n", "color_detector.upper2", ["3 integers"]),
+        (
+            "color_detector",
+            "    upper2: [200, 255, 255]\n",  # hue in degrees: OpenCV's 8-bit hue is 0..179
+            "color_detector.upper2",
+            ["200", "out of range", "hue 0..179"],
+        ),
+        (
+            "color_detector",
+            "    lower1: [20, 100, 100]\n",  # above upper1's hue 10: the range matches nothing
+            "color_detector.lower1",
+            ["[20, 100, 100]", "lies above upper1 = [10, 255, 255]", "matches nothing"],
+        ),
         ("color_detector", "    kernel_size: 4\n", "color_detector.kernel_size", ["4", "odd"]),
     ],
 )
