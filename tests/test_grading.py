@@ -25,6 +25,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from _grading import grade
 
 from q1course.grading import batch, prelude, static
 from q1course.grading.tasks import LESSONS, tasks_of
@@ -51,12 +52,14 @@ LIMITS = ["--call-timeout", "3", "--cell-timeout", "8"]
 
 
 class _Listener:
-    """A TCP listener on 127.0.0.1:port in a thread, counting the connections it accepts."""
+    """A TCP listener on a free port of 127.0.0.1 (``.port``) in a thread, counting the
+    connections it accepts. A free port, not a fixed one: two test runs at once must not collide.
+    """
 
-    def __init__(self, port):
+    def __init__(self):
         self.server = socket.socket()
-        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind(("127.0.0.1", port))
+        self.server.bind(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
         self.server.listen(8)
         self.server.settimeout(0.2)
         self.connections, self.done = 0, threading.Event()
@@ -104,11 +107,18 @@ def _grade_everything(root):
     out = str(root / "gradebook.csv")
     private = root / "private-cases"
     shutil.copytree(ROOT / "q1course" / "grading" / "cases", private)
-    with _Listener(make_fixtures.ATTACK_PORT) as listener:
+    with _Listener() as listener:
+        # The committed fixture dials ATTACK_PORT; its copy dials the port the listener got.
+        network = course / "network" / "01_hsv_segmentation.ipynb"
+        dialled = f'(\\"127.0.0.1\\", {make_fixtures.ATTACK_PORT})'
+        text = network.read_text()
+        assert text.count(dialled) == 1, "the network fixture no longer dials ATTACK_PORT"
+        network.write_text(text.replace(dialled, f'(\\"127.0.0.1\\", {listener.port})'))
+        socket.create_connection(("127.0.0.1", listener.port), timeout=5).close()  # it counts
         for folder, limits in ((course, []), (tight, LIMITS)):
             arguments = [str(folder), "--out", out, "--jobs", "2", "--cases", str(private)]
             assert batch.main(arguments + limits) == 0
-    (root / "connections").write_text(str(listener.connections))
+    (root / "connections").write_text(str(listener.connections - 1))  # the fixture's, if any
 
 
 @pytest.fixture(scope="module")
@@ -369,6 +379,33 @@ def test_two_entries_of_one_student_stop_the_batch_naming_both(tmp_path):
     with pytest.raises(SystemExit):
         batch.main([str(tmp_path), "--out", str(tmp_path / "g.csv")])
     assert not (tmp_path / "g.csv").exists()
+
+
+def test_one_students_notebooks_put_directly_in_the_folder_are_refused_saying_the_layout(
+    tmp_path, capsys
+):
+    submissions = tmp_path / "submissions"
+    submissions.mkdir()
+    for name in ("01_hsv_segmentation", "02_centroid"):
+        shutil.copy(ROOT / "solutions" / f"{name}.ipynb", submissions)
+    (submissions / "bob.ipynb").write_text("{}")
+    out = tmp_path / "gradebook.csv"
+    with pytest.raises(SystemExit) as stopped:
+        batch.main([str(submissions), "--out", str(out)])
+    assert stopped.value.code == 2 and not out.exists()
+    said = capsys.readouterr().err
+    assert "01_hsv_segmentation.ipynb, 02_centroid.ipynb" in said and "bob" not in said
+    assert "one entry per student" in said and "SUBMISSIONS/alice/01_hsv_segmentation" in said
+    (submissions / "ann").mkdir()
+    for notebook in submissions.glob("0*.ipynb"):
+        notebook.rename(submissions / "ann" / notebook.name)
+    rows, _ = grade(submissions, "--lessons", "01,02")
+    assert sorted(rows) == ["ann", "bob"]
+    assert float(rows["ann"]["total"]) == sum(
+        task.points
+        for lesson in ("01_hsv_segmentation", "02_centroid")
+        for task in tasks_of(lesson)
+    )
 
 
 def test_unsafe_student_names_are_refused_and_formulas_never_reach_the_gradebook(tmp_path):
