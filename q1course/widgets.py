@@ -178,9 +178,6 @@ def _check_bands(ranges):
             "ranges must be two hue bands with the same saturation and value bounds, like "
             f"vision.RED, got {ranges!r}"
         )
-    for box in boxes:
-        if box.upper[0] > 179 or any(lo > hi for lo, hi in zip(box.lower, box.upper)):
-            raise ValueError(f"ranges: need lower <= upper and hue <= 179, got {box}")
     return boxes
 
 

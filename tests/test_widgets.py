@@ -116,7 +116,7 @@ def test_bad_input_is_named():
         widgets.hsv_explorer(bgr, ranges=vision.RED[:1])
     with pytest.raises(ValueError, match="two hue bands with the same saturation and value"):
         widgets.hsv_explorer(bgr, ranges=(vision.RED[0], ((160, 50, 100), (179, 255, 255))))
-    with pytest.raises(ValueError, match="hue <= 179"):
+    with pytest.raises(ValueError, match=r"upper hue .* must be an int >= 0 and <= 179, got 200"):
         widgets.hsv_explorer(bgr, ranges=(vision.RED[0], ((160, 100, 100), (200, 255, 255))))
     with pytest.raises(TypeError, match="crop must be a \\(rows, cols\\) tuple"):
         widgets.hsv_explorer(bgr, crop=slice(0, 10))
