@@ -17,6 +17,7 @@ processes inflates every figure; ``os.getloadavg()`` is printed with them.
 """
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import nbformat
 
+from q1course import ASSETS
 from q1course.grading import batch, edition, sandbox
 from q1course.grading.kernel import Session
 from q1course.grading.tasks import LESSONS
@@ -115,8 +117,20 @@ def frame_calls(folder, calls):
     print(
         f"   a notebook cell per call {1000 * one_by_one:7.2f} ms   "
         f"the stream {1000 * streamed:7.3f} ms   (x{one_by_one / streamed:.0f}; "
-        f"600 calls: {600 * one_by_one:.1f} s -> {600 * streamed:.2f} s)"
+        f"{_EXERCISE_04_CALLS} calls: {_EXERCISE_04_CALLS * one_by_one:.1f} s -> "
+        f"{_EXERCISE_04_CALLS * streamed:.2f} s)"
     )
+
+
+def _calls_per_submission():
+    """Controller calls grading one exercise 04 makes: camera frames over its hidden starts."""
+    spec = json.loads((ASSETS.parent / "grading" / "cases" / "04_closed_loop_sim.json").read_text())
+    episodes = spec["episodes"]
+    seconds = [episodes["durations"].get(s, episodes["duration"]) for s, _ in episodes["starts"]]
+    return round(sum(seconds) * episodes["camera_hz"])
+
+
+_EXERCISE_04_CALLS = _calls_per_submission()
 
 
 def _baseline_worker(baseline, notebook, lesson, folder):
