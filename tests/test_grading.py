@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from _grading import grade
 
-from q1course.grading import batch, prelude, static
+from q1course.grading import batch, kernel, prelude, static
 from q1course.grading.tasks import LESSONS, tasks_of
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -1517,3 +1517,30 @@ def test_a_sandbox_that_does_not_start_is_not_graded_rather_than_zero(monkeypatc
         ROOT / "solutions" / "01_hsv_segmentation.ipynb", "01_hsv_segmentation"
     )
     assert "tasks" not in result and "uid map: Permission denied" in result["failed"]
+
+
+def test_nesting_a_student_builds_cannot_exhaust_the_batch(tmp_path):
+    # Python's recursion limit is about 1000: a JSON file or a folder tree nested deeper made the
+    # whole batch stop with a RecursionError before anyone was graded.
+    deep_json = tmp_path / "05_mallory.ipynb"
+    deep_json.write_text('{"metadata": {"x": ' + "[" * 5000 + "]" * 5000 + "}}")
+    assert batch.lesson_of(deep_json) == "05_robustness_and_data"  # by its name, then
+    folder = tmp_path / "zed"
+    (folder / "01_hsv_segmentation.ipynb").parent.mkdir()
+    (folder / "01_hsv_segmentation.ipynb").write_text("{}")
+    deep = folder
+    for _ in range(1100):  # one level at a time: os.makedirs itself recurses
+        deep = deep / "a"
+        deep.mkdir()
+    (deep / "02_centroid.ipynb").write_text("{}")
+    refused = []
+    assert batch._notebooks_in(folder, refused) == [folder / "01_hsv_segmentation.ipynb"]
+    walked = list(batch.walk_submitted(folder))
+    assert len(walked) == batch.MAX_DEPTH + 1 and not refused
+    status, reason = kernel._decoded('{"status": "ok", "value": ' + "[" * 5000 + "]" * 5000 + "}")
+    assert status == "error" and "RecursionError" in reason
+    while deep != folder:  # shutil.rmtree recurses too: take the tree down from the bottom
+        for child in deep.iterdir():
+            child.unlink()
+        deep.rmdir()
+        deep = deep.parent

@@ -70,7 +70,7 @@ def lesson_of(path):
         )
         if exercise in LESSONS:
             return exercise
-    except (ValueError, AttributeError):
+    except (ValueError, AttributeError, RecursionError):  # not JSON, not a dict, nested too deep
         pass
     for match in re.finditer(r"(?:^|[^0-9])([0-9]{2})_", path.name):
         found = [name for name in LESSONS if name.startswith(match.group(1) + "_")]
@@ -79,17 +79,43 @@ def lesson_of(path):
     return None
 
 
+MAX_DEPTH = 16
+"""Folders nested deeper than this inside a submission are not looked into."""
+
+
+def walk_submitted(folder):
+    """``(parent, names)`` for every real folder under ``folder``, parents first, names sorted.
+
+    Iterative and never following a link to a folder (``names`` lists links, files, FIFOs and
+    devices alike: the caller checks each with ``os.lstat``); ``.ipynb_checkpoints`` and folders
+    more than :data:`MAX_DEPTH` deep are skipped, so no nesting a student builds can exhaust it.
+    """
+    pending = [(Path(folder), 0)]
+    while pending:
+        parent, depth = pending.pop()
+        try:
+            entries = sorted(os.scandir(parent), key=lambda entry: entry.name)
+        except OSError:
+            continue  # unreadable, or gone since it was listed
+        names = []
+        for entry in entries:
+            if entry.is_dir(follow_symlinks=False):
+                if entry.name != ".ipynb_checkpoints" and depth < MAX_DEPTH:
+                    pending.append((Path(entry.path), depth + 1))
+            else:
+                names.append(entry.name)
+        yield parent, names
+
+
 def _notebooks_in(folder, refused):
     """The regular ``*.ipynb`` files under the real folder ``folder``, never following a link.
 
     Links, FIFOs and devices named ``*.ipynb`` go to ``refused`` as ``(path, why)``.
     """
     found = []
-    for parent, dirs, files in os.walk(folder, followlinks=False):
-        links = [d for d in dirs if os.path.islink(os.path.join(parent, d))]
-        dirs[:] = sorted(d for d in dirs if d != ".ipynb_checkpoints" and d not in links)
-        for name in sorted(files + links):
-            path = Path(parent) / name
+    for parent, names in walk_submitted(folder):
+        for name in names:
+            path = parent / name
             if not name.endswith(".ipynb"):
                 continue
             mode = os.lstat(path).st_mode
@@ -97,7 +123,7 @@ def _notebooks_in(folder, refused):
                 found.append(path)
             else:
                 refused.append((path, "not a regular file (a link, FIFO or device)"))
-    return found
+    return sorted(found)
 
 
 def real_folder(path):

@@ -482,5 +482,5 @@ def _decoded(text):
         if status not in ("error", "missing"):
             raise ValueError(status)
         return status, str(payload.get("reason", "failed"))[:300]
-    except (ValueError, KeyError, TypeError, AttributeError) as error:
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as error:
         return "error", f"the result could not be read as plain data ({type(error).__name__})"

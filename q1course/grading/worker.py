@@ -21,7 +21,7 @@ from pathlib import Path
 import nbformat
 
 from . import sandbox, static
-from .batch import NotAFile, read_submitted, real_folder
+from .batch import NotAFile, read_submitted, real_folder, walk_submitted
 from .tasks import tasks_of, use_cases
 
 WORKER_MEMORY_BYTES = 4 << 30
@@ -49,12 +49,11 @@ def _working_copy(folder, workdir, notes):
         return
     folder = Path(folder)
     files, total = [], 0
-    for parent, dirs, names in os.walk(folder, followlinks=False):
-        dirs[:] = [d for d in dirs if d != ".ipynb_checkpoints" and real_folder(Path(parent) / d)]
+    for parent, names in walk_submitted(folder):
         for name in names:
-            info = os.lstat(Path(parent) / name)
+            info = os.lstat(parent / name)
             if stat.S_ISREG(info.st_mode):
-                files.append(Path(parent) / name)
+                files.append(parent / name)
                 total += info.st_size
     if total > MAX_FOLDER_BYTES:
         notes.append(
