@@ -1544,3 +1544,22 @@ def test_nesting_a_student_builds_cannot_exhaust_the_batch(tmp_path):
             child.unlink()
         deep.rmdir()
         deep = deep.parent
+
+
+def test_feedback_repeats_no_text_a_submission_wrote():
+    # A student's exception message reached their feedback, and with it what their code saw of
+    # the hidden cases (private --cases too): only fixed sentences, names and lines pass now.
+    leak = "raised RuntimeError: LEAK [(7, 3, 22, 17)] (line 4)"
+    assert kernel._reported(leak) == "raised RuntimeError (line 4)"
+    assert kernel._reported("raised KeyError: 5") == "raised KeyError"
+    assert kernel._reported("the answers are 0.31, 0.0, 0.11") == "failed"
+    stub = (
+        "raised RuntimeError: `q1course.learned.iou` is not available while grading: it is what "
+        "this exercise asks you to write (line 2)"
+    )
+    for fixed in (
+        "not written yet (raises NotImplementedError)",
+        "`iou` is not defined in the notebook",
+        stub,
+    ):
+        assert kernel._reported(fixed) == fixed

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -472,6 +473,37 @@ def _result(cell):
     return _decoded(texts[-1])
 
 
+_NAME = r"[A-Za-z_][A-Za-z0-9_.]{0,80}"
+_REASONS = (  # what the prelude says, as the grader repeats it: names and line numbers only
+    re.compile(r"not written yet \(raises NotImplementedError\)"),
+    re.compile(rf"`{_NAME}` is not defined in the notebook"),
+    re.compile(rf"`{_NAME}` is a {_NAME}, not a function"),
+    re.compile(
+        rf"raised RuntimeError: `{_NAME}` is not available while grading: it is what this "
+        rf"exercise asks you to write( \(line [0-9]{{1,6}}\))?"
+    ),
+)
+_RAISED = re.compile(rf"raised ({_NAME})(?:: .*?)?( \(line [0-9]{{1,6}}\))?", re.DOTALL)
+
+
+def _reported(reason):
+    """The kernel's reason for a failed call, as feedback may show it.
+
+    The kernel is the student's: its reason is their text, and an exception's message could carry
+    the hidden cases' inputs out (private ``--cases`` too). So only the prelude's fixed sentences
+    pass whole; of an exception, its type and line; anything else becomes a fixed word.
+    """
+    reason = reason[:400]
+    if any(pattern.fullmatch(reason) for pattern in _REASONS):
+        return reason
+    raised = _RAISED.fullmatch(reason)
+    if raised:
+        return f"raised {raised.group(1)}{raised.group(2) or ''}"
+    if reason.startswith("returned a value the grader cannot read as data"):
+        return "returned a value the grader cannot read as data"
+    return "failed"
+
+
 def _decoded(text):
     """``(status, value)`` from the kernel's JSON reply; anything malformed is the call's error."""
     try:
@@ -481,6 +513,6 @@ def _decoded(text):
             return "ok", prelude.decode(payload["value"])
         if status not in ("error", "missing"):
             raise ValueError(status)
-        return status, str(payload.get("reason", "failed"))[:300]
+        return status, _reported(str(payload.get("reason", "failed")))
     except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as error:
         return "error", f"the result could not be read as plain data ({type(error).__name__})"

@@ -130,6 +130,7 @@ TASKS = (
             "q1course.vision.centroid",
             "q1course.vision.find_target",
             "scipy.ndimage.center_of_mass",
+            "q1course.data.Frame",  # its ball_centroid is a mask's centroid
         ),
     ),
     Task(

@@ -143,7 +143,13 @@ def _check_threshold(value, case):
     return None
 
 
-_REFERENCE = ("q1course.learned.iou", "q1course.learned.evaluate")
+# q1course's own IoU, and the two functions that count the same pixels another way.
+_REFERENCE = (
+    "q1course.learned.iou",
+    "q1course.learned.evaluate",
+    "q1course.metrics.mask_scores",
+    "q1course.viz.mask_overlay",
+)
 
 TASKS = (
     Task("05.iou", "iou", 3, _iou_cases, _check_iou, forbidden=_REFERENCE),
