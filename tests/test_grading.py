@@ -1520,30 +1520,33 @@ def test_a_sandbox_that_does_not_start_is_not_graded_rather_than_zero(monkeypatc
 
 
 def test_nesting_a_student_builds_cannot_exhaust_the_batch(tmp_path):
-    # Python's recursion limit is about 1000: a JSON file or a folder tree nested deeper made the
-    # whole batch stop with a RecursionError before anyone was graded.
+    # Nesting deeper than Python's recursion limit -- a JSON file, a folder tree -- made the whole
+    # batch stop with a RecursionError before anyone was graded. The limit is lowered here so a
+    # shallow tree shows it (a tree past the usual limit would break pytest's own clean-up).
     deep_json = tmp_path / "05_mallory.ipynb"
     deep_json.write_text('{"metadata": {"x": ' + "[" * 5000 + "]" * 5000 + "}}")
-    assert batch.lesson_of(deep_json) == "05_robustness_and_data"  # by its name, then
     folder = tmp_path / "zed"
-    (folder / "01_hsv_segmentation.ipynb").parent.mkdir()
+    folder.mkdir()
     (folder / "01_hsv_segmentation.ipynb").write_text("{}")
     deep = folder
-    for _ in range(1100):  # one level at a time: os.makedirs itself recurses
+    for _ in range(300):
         deep = deep / "a"
         deep.mkdir()
     (deep / "02_centroid.ipynb").write_text("{}")
-    refused = []
-    assert batch._notebooks_in(folder, refused) == [folder / "01_hsv_segmentation.ipynb"]
-    walked = list(batch.walk_submitted(folder))
-    assert len(walked) == batch.MAX_DEPTH + 1 and not refused
-    status, reason = kernel._decoded('{"status": "ok", "value": ' + "[" * 5000 + "]" * 5000 + "}")
-    assert status == "error" and "RecursionError" in reason
-    while deep != folder:  # shutil.rmtree recurses too: take the tree down from the bottom
-        for child in deep.iterdir():
-            child.unlink()
-        deep.rmdir()
-        deep = deep.parent
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(150)
+    try:
+        lesson = batch.lesson_of(deep_json)
+        refused = []
+        found = batch._notebooks_in(folder, refused)
+        walked = list(batch.walk_submitted(folder))
+        decoded = kernel._decoded('{"status": "ok", "value": ' + "[" * 500 + "]" * 500 + "}")
+    finally:
+        sys.setrecursionlimit(limit)
+    assert lesson == "05_robustness_and_data"  # by its name, then
+    assert found == [folder / "01_hsv_segmentation.ipynb"] and not refused
+    assert len(walked) == batch.MAX_DEPTH + 1
+    assert decoded[0] == "error" and "RecursionError" in decoded[1]
 
 
 def test_feedback_repeats_no_text_a_submission_wrote():
