@@ -90,12 +90,6 @@ def _splits(n, seed):
     return names
 
 
-def _check_count(name, value, minimum=1):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)
-
-
 class Labeller:
     """Exact labels of what the robot camera sees now, from MuJoCo's segmentation rendering.
 
@@ -158,17 +152,20 @@ def frames(
     chance : float
         Probability that each factor is on in a scene (:func:`q1course.randomize.draw`).
     """
+    n = _checks.integer("n", n, minimum=1)
+    seed = _checks.integer("seed", seed)
+    absent_fraction = _checks.real_number("absent_fraction", absent_fraction, minimum=0, maximum=1)
+    _checks.one_of("splits", splits, (None, *SPLITS))
+    chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
+    randomize.draw(np.random.default_rng(0), factors, chance=chance)  # checks the factors now
+    names = _splits(n, seed) if splits is None else [splits] * n
+    return _rendered(n, seed, factors, width, height, absent_fraction, names, chance)
+
+
+def _rendered(n, seed, factors, width, height, absent_fraction, names, chance):
+    """The generator behind :func:`frames`, whose arguments are checked before it starts."""
     from q1course import sim
 
-    n = _check_count("n", n)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int, got {seed!r}")
-    if not (isinstance(absent_fraction, (int, float)) and 0 <= absent_fraction <= 1):
-        raise ValueError(f"absent_fraction must be a number in [0, 1], got {absent_fraction!r}")
-    if splits is not None and splits not in SPLITS:
-        raise ValueError(f"splits must be None or one of {tuple(SPLITS)}, got {splits!r}")
-    chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
-    names = _splits(n, seed) if splits is None else [splits] * n
     with sim.World(seed=0, width=width, height=height) as world:
         labeller = Labeller(world)
         try:
@@ -211,7 +208,7 @@ def generate(
     Parameters are those of :func:`frames`; ``progress`` shows a tqdm bar on stderr (for the
     command line). Returns the paths of the annotation files, by split.
     """
-    _check_count("n", n)
+    _checks.integer("n", n, minimum=1)
     chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
     out_dir = Path(out_dir)
     (out_dir / "images").mkdir(parents=True, exist_ok=True)

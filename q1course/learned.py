@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from q1course import ASSETS, vision
+from q1course import ASSETS, _checks, vision
 from q1course._checks import bgr_image
 from q1course._checks import mask as mask_of
 
@@ -157,8 +157,9 @@ class LearnedDetector:
             model = path.read_bytes()
         if not isinstance(model, bytes):
             raise TypeError(f"model must be ONNX bytes or a file path, got {type(model).__name__}")
+        threads = _checks.integer("threads", threads, minimum=1)
+        self.shape_check = _checks.instance_of("shape_check", shape_check, bool, "True or False")
         self.model_bytes = model
-        self.shape_check = bool(shape_check)
         try:
             self._session = _session(model, threads)
         except Exception as error:  # onnxruntime's own error types are not importable up front
@@ -241,7 +242,17 @@ def plausible_ball(contour, shape):
     shape : tuple
         The mask's ``(height, width)``, pixels.
     """
+    _checks.instance_of("contour", contour, np.ndarray, "a contour from cv2.findContours")
+    if contour.dtype != np.int32 or contour.size < 2 or contour.shape[-1] != 2:
+        raise ValueError(
+            f"contour must be int32 (x, y) points as cv2.findContours returns, got an array of "
+            f"{contour.dtype} with shape {contour.shape}"
+        )
+    if not (isinstance(shape, tuple) and len(shape) >= 2):
+        raise TypeError(f"shape must be the mask's (height, width), got {shape!r}")
     x, y, width, height = cv2.boundingRect(contour)
+    if x == 0 and y == 0 and x + width >= shape[1] and y + height >= shape[0]:
+        return False  # the whole image: a dark or blank frame, never something to steer at
     if height < 8:
         return True
     points = contour.reshape(-1, 2)
@@ -421,7 +432,9 @@ def build(data=None, n=None, seed=0, out=None, progress=False):
     out.write_bytes(model)
     if progress:
         print(
-            f"trained in {time.perf_counter() - start:.1f} s, {len(model) / 1e3:.0f} kB",
+            f"frames {'read' if data is not None else 'rendered'} and trained in "
+            f"{time.perf_counter() - start:.1f} s, "
+            f"{len(model) / 1e3:.0f} kB",
             file=sys.stderr,
         )
     return out
@@ -475,9 +488,19 @@ def evaluate(detector, frames, tolerance=8.0, min_visible=20):
     ball pixel at all is a false alarm when anything is reported. Frames with a sliver of ball
     (1..min_visible-1 px) count for neither.
     """
+    for method in ("find_target", "mask"):
+        if not callable(getattr(detector, method, None)):
+            raise TypeError(
+                f"detector must have find_target(bgr) and mask(bgr) methods (a LearnedDetector or "
+                f"ArticleDetector), got {type(detector).__name__} without {method}"
+            )
+    tolerance = _checks.real_number("tolerance", tolerance, minimum=0, strict=True)
+    min_visible = _checks.integer("min_visible", min_visible, minimum=1)
     hits = reports = visible = empty = alarms = 0
     ious, errors = [], []
     for frame in frames:
+        if not (hasattr(frame, "bgr") and hasattr(frame, "ball")):
+            raise TypeError(f"frames must hold data.Frame objects, got a {type(frame).__name__}")
         target = detector.find_target(frame.bgr)
         area, truth = frame.ball_area, frame.ball_centroid
         if area == 0:

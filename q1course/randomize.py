@@ -174,7 +174,12 @@ def colour_of_temperature(kelvin):
 def _check_factors(factors):
     if isinstance(factors, str):
         factors = (factors,)
-    factors = tuple(factors)
+    try:
+        factors = tuple(factors)
+    except TypeError:
+        raise TypeError(
+            f"factors must be a sequence of names from FACTORS, got {factors!r}"
+        ) from None
     unknown = [f for f in factors if f not in FACTORS]
     if unknown:
         raise ValueError(f"factors must be names from {FACTORS}, got unknown {unknown}")
@@ -211,6 +216,7 @@ def draw(rng, factors=FACTORS, split="train", ball_present=True, chance=1.0):
         )
     factors = _check_factors(factors)
     chance = _checks.real_number("chance", chance, minimum=0.0, maximum=1.0)
+    _checks.instance_of("ball_present", ball_present, (bool, np.bool_), "True or False")
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
     test = split == "test"

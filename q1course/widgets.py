@@ -150,6 +150,11 @@ def hsv_explorer(frames, ranges=vision.RED, crop=None):
 
 def _check_frames(frames, crop):
     if not isinstance(frames, dict):
+        if not isinstance(getattr(frames, "bgr", frames), np.ndarray):
+            raise TypeError(
+                "frames must be a dict of name -> frame, or one frame (a data.Frame or a BGR "
+                f"image), got {type(frames).__name__}"
+            )
         frames = {"frame": frames}
     if not frames:
         raise ValueError("frames must hold at least one frame, got an empty dict")

@@ -151,6 +151,24 @@ def test_bad_inputs_get_clear_errors(tmp_path, detector):
         learned.load_detector(tmp_path / "none.onnx")
     with pytest.raises(ValueError, match="grayscale"):
         detector.find_target(np.zeros((48, 64), np.uint8))
+    with pytest.raises(TypeError, match="threads must be an int"):
+        learned.load_detector(threads="2")
+    with pytest.raises(ValueError, match="threads must be an int >= 1"):
+        learned.load_detector(threads=0)
+    with pytest.raises(TypeError, match="shape_check must be True or False"):
+        learned.LearnedDetector(shape_check="no")
+    with pytest.raises(TypeError, match="contour must be a contour"):
+        learned.plausible_ball(None, (100, 100))
+    with pytest.raises(ValueError, match="contour must be int32"):
+        learned.plausible_ball(np.zeros((4, 1, 2), np.float32), (100, 100))
+    with pytest.raises(TypeError, match="shape must be the mask's"):
+        learned.plausible_ball(np.zeros((4, 1, 2), np.int32), 100)
+    with pytest.raises(TypeError, match="detector must have find_target"):
+        learned.evaluate(vision.find_target, [])
+    with pytest.raises(TypeError, match="frames must hold data.Frame"):
+        learned.evaluate(detector, [np.zeros((4, 4, 3), np.uint8)])
+    with pytest.raises(ValueError, match="tolerance must be > 0"):
+        learned.evaluate(detector, [], tolerance=-1)
     with pytest.raises(ValueError, match="not a loadable ONNX model"):
         learned.LearnedDetector(b"not a model")
     X, y = np.random.default_rng(0).random((600, 3), np.float32), np.arange(600) % 2
@@ -203,10 +221,18 @@ def test_a_disc_and_a_cut_disc_look_like_the_ball():
         hidden = disc.copy()
         hidden[:, :cut] = 0
         assert learned.plausible_ball(_contour(hidden), shape), cut
-    near = _disc(center=(120, 150), radius=150)  # close up: cut by three sides of the image
+    near = _disc(center=(120, 160), radius=140)  # close up: cut by three sides of the image
     assert learned.plausible_ball(_contour(near), shape)
     far = _disc(radius=4)  # too small to judge: passes
     assert learned.plausible_ball(_contour(far), shape)
+
+
+def test_a_blank_or_dark_frame_is_not_a_ball(detector):
+    # The pixel classifier marked every pixel of a uniform frame; the blob was the whole image.
+    for colour in ((0, 0, 0), (30, 30, 30), (20, 20, 200)):
+        assert detector.find_target(np.full((240, 320, 3), colour, np.uint8)) is None
+    whole = np.full((180, 240), 255, np.uint8)
+    assert not learned.plausible_ball(_contour(whole), whole.shape)
 
 
 def test_boxes_walls_and_floors_do_not():

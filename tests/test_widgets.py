@@ -110,6 +110,8 @@ def test_bad_input_is_named():
         widgets.hsv_explorer({"a": [[1, 2, 3]]})
     with pytest.raises(ValueError, match=r"frames\['frame'\] must have shape \(H, W, 3\)"):
         widgets.hsv_explorer(bgr[:, :, 0])
+    with pytest.raises(TypeError, match="frames must be a dict of name -> frame, or one frame"):
+        widgets.hsv_explorer([bgr, bgr])
     with pytest.raises(ValueError, match="at least one frame"):
         widgets.hsv_explorer({})
     with pytest.raises(ValueError, match="two hue bands with the same saturation and value"):

@@ -174,7 +174,8 @@ def _linted(check):
             subject = ", ".join(f"`{n}`" for n in owners) or f"`{function.__name__}`"
             print(
                 f"  ⚠ the grader will not count this: {subject} {'uses' if owners else 'calls'} "
-                f"{', '.join(used)}, which is what it should implement"
+                f"{', '.join(used)}, which is what it should implement (a call through your own "
+                "functions counts)"
             )
 
     return run

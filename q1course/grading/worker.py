@@ -146,7 +146,8 @@ def grade_notebook(
                     owners = static.classes_using(task.function, task.forbidden, report)
                     subject = ", ".join(f"`{n}`" for n in owners) or f"`{task.function}`"
                     reason = f"{subject} {'uses' if owners else 'calls'} {', '.join(used)}, "
-                    reason += "which is what it should implement"
+                    reason += "which is what it should implement (a call through your own "
+                    reason += "functions counts)"
                     results[task.id] = {"points": 0, "max": task.points, "reason": reason}
                 else:
                     to_run.append(task)
