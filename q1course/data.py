@@ -71,6 +71,18 @@ class Frame:
         return int(np.count_nonzero(self.ball))
 
     @property
+    def ball_contrast(self):
+        """How much the ball stands out, 8-bit levels: the distance between the mean BGR colours
+        of its visible pixels and of a ring 7 px wide around them; 0.0 without a ball in view."""
+        ball = self.ball > 0
+        ring = cv2.dilate(self.ball, np.ones((15, 15), np.uint8)) > 0
+        ring &= ~ball
+        if not ball.any() or not ring.any():
+            return 0.0
+        pixels = self.bgr.astype(np.float64)
+        return float(np.linalg.norm(pixels[ball].mean(axis=0) - pixels[ring].mean(axis=0)))
+
+    @property
     def ball_centroid(self):
         """The ball's true centroid ``(x, y)`` in pixels (of its visible pixels), or ``None``."""
         ys, xs = np.nonzero(self.ball)

@@ -125,3 +125,15 @@ def test_the_command_line_refuses_bad_values_without_a_traceback(tmp_path, capsy
         data.main(["generate", str(tmp_path / "out"), "-n", "2", "--chance", "2"])
     assert stop.value.code == 2
     assert "chance must be >= 0.0 and <= 1.0, got 2.0" in capsys.readouterr().err
+
+
+def test_ball_contrast_is_the_colour_distance_to_a_ring_around_the_ball():
+    bgr = np.full((60, 80, 3), (40, 50, 60), np.uint8)
+    ball = np.zeros((60, 80), np.uint8)
+    cv2.circle(ball, (40, 30), 8, 255, -1)
+    bgr[ball > 0] = (43, 54, 72)  # 3, 4 and 12 levels brighter: sqrt(9 + 16 + 144) = 13
+    bgr[:2, :] = 255  # far from the ball: outside the ring, so no effect
+    frame = data.Frame(bgr, ball, {}, None, "test", 0)
+    assert frame.ball_contrast == pytest.approx(13.0)
+    empty = data.Frame(bgr, np.zeros_like(ball), {}, None, "test", 0)
+    assert empty.ball_contrast == 0.0
