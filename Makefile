@@ -11,7 +11,7 @@ NBVAL := --nbval --nbval-current-env --nbval-cell-timeout=900 --nbval-sanitize-w
 # pop-up over the first lesson, no update checks.
 LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.json
 # Everything ruff lints and formats (pyproject.toml holds its settings).
-LINTED := q1course tests benchmarks assets
+LINTED := q1course tests benchmarks assets conftest.py
 
 .PHONY: lab test lint unit notebooks doctor system-libs exercises bench clean
 

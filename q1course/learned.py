@@ -6,7 +6,9 @@ hand-tuned box? This one asks a classifier trained on labelled synthetic frames
 whole image's (so a warm or dim light shifts both), in several colour spaces, and next to its
 neighbourhood's. The classifier (scikit-learn's ``MLPClassifier``) is exported to ONNX with
 skl2onnx and run with onnxruntime, the inference runtime the article names; the model file ships
-in ``q1course/assets/learned/`` and ``q1course data train`` rebuilds it from its seed.
+in ``q1course/assets/learned/`` and ``q1course data train`` rebuilds it from its seed. A second
+stage knows what colour cannot: the ball is a sphere, so of the blobs only a ball-shaped one is
+reported (:func:`plausible_ball`). :func:`data_loop` is the article's data loop at small scale.
 
 :func:`load_detector` gives a detector with the article's contract: ``find_target(bgr) -> Target
 | None`` (also its ``__call__``, so ``loop.follow(world, detector=...)`` takes it) and
@@ -134,7 +136,7 @@ def _session(model_bytes, threads=1):
 
 
 class LearnedDetector:
-    """The learned detector: ONNX per-pixel classifier, then the article's clean-up and centroid.
+    """The learned detector: ONNX per-pixel classifier, the article's clean-up, a shape check.
 
     Parameters
     ----------
