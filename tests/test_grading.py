@@ -1566,3 +1566,19 @@ def test_feedback_repeats_no_text_a_submission_wrote():
         stub,
     ):
         assert kernel._reported(fixed) == fixed
+
+
+def test_a_hidden_helper_says_it_is_a_helper_not_the_task():
+    # A private helper that only forbidden code uses is stubbed too; its message used to claim it
+    # was what the exercise asks for (exercise 01 reporting vision._check_ranges so).
+    from q1course.grading import edition
+
+    source = "def _helper(x):\n    return x\n\n\ndef task(x):\n    return _helper(x)\n"
+    namespace = {}
+    exec(compile(edition.rewrite(source, "q1course.demo", {"task"}), "demo", "exec"), namespace)
+    for name, says in (
+        ("task", "it is what this exercise"),
+        ("_helper", "only what this exercise"),
+    ):
+        with pytest.raises(RuntimeError, match=says):
+            namespace[name](1)

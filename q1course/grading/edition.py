@@ -26,6 +26,9 @@ _LEFT_OUT = ("cases", "lesson[0-9]*.py", "__pycache__", "*.pyc")
 """What a graded kernel never gets: hidden cases, the modules computing expected answers, and the
 real package's bytecode (the edition compiles its own)."""
 MESSAGE = "`{name}` is not available while grading: it is what this exercise asks you to write"
+HELPER_MESSAGE = (
+    "`{name}` is not available while grading: only what this exercise asks you to write uses it"
+)
 
 
 def package_dir():
@@ -44,21 +47,21 @@ def hidden_names(lesson):
     return found
 
 
-def _raise(name):
-    return ast.parse(f"raise RuntimeError({MESSAGE.format(name=name)!r})").body[0]
+def _raise(name, message):
+    return ast.parse(f"raise RuntimeError({message.format(name=name)!r})").body[0]
 
 
-def _stub_function(node, name):
+def _stub_function(node, name, message=MESSAGE):
     docstring = ast.get_docstring(node, clean=False)
     node.body = ([ast.Expr(ast.Constant(docstring))] if docstring is not None else []) + [
-        _raise(name)
+        _raise(name, message)
     ]
 
 
-def _stub_class(node, name):
+def _stub_class(node, name, message=MESSAGE):
     for item in node.body:
         if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            _stub_function(item, f"{name}.{item.name}")
+            _stub_function(item, f"{name}.{item.name}", message)
 
 
 def _names_in(node):
@@ -117,8 +120,9 @@ def rewrite(source, module_name, names):
         if statement in defs.values():
             if statement.name in hidden:
                 qualified = f"{module_name}.{statement.name}"
+                message = MESSAGE if statement.name in names else HELPER_MESSAGE
                 (_stub_class if isinstance(statement, ast.ClassDef) else _stub_function)(
-                    statement, qualified
+                    statement, qualified, message
                 )
         elif (
             isinstance(statement, (ast.Assign, ast.AnnAssign))

@@ -478,9 +478,10 @@ _REASONS = (  # what the prelude says, as the grader repeats it: names and line 
     re.compile(r"not written yet \(raises NotImplementedError\)"),
     re.compile(rf"`{_NAME}` is not defined in the notebook"),
     re.compile(rf"`{_NAME}` is a {_NAME}, not a function"),
-    re.compile(
-        rf"raised RuntimeError: `{_NAME}` is not available while grading: it is what this "
-        rf"exercise asks you to write( \(line [0-9]{{1,6}}\))?"
+    re.compile(  # edition.MESSAGE and edition.HELPER_MESSAGE, raised by the student edition
+        rf"raised RuntimeError: `{_NAME}` is not available while grading: (it is what this "
+        rf"exercise asks you to write|only what this exercise asks you to write uses it)"
+        rf"( \(line [0-9]{{1,6}}\))?"
     ),
 )
 _RAISED = re.compile(rf"raised ({_NAME})(?:: .*?)?( \(line [0-9]{{1,6}}\))?", re.DOTALL)
