@@ -208,13 +208,13 @@ class LearnedDetector:
             area = cv2.contourArea(contour)
             if area < min_area:
                 break
+            if self.shape_check and not plausible_ball(contour, small.shape):
+                continue
             center = vision.centroid(contour)
             if center is None:
                 continue
             # Pixel centres: x_small + 0.5 spans scale pixels of the full frame.
             x, y = ((c + 0.5) * scale - 0.5 for c in center)
-            if self.shape_check and not plausible_ball(contour, small.shape):
-                continue
             return vision.Target(x=float(x), y=float(y), area=float(area * scale**2))
         return None
 

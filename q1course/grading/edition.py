@@ -29,6 +29,8 @@ MESSAGE = "`{name}` is not available while grading: it is what this exercise ask
 HELPER_MESSAGE = (
     "`{name}` is not available while grading: only what this exercise asks you to write uses it"
 )
+STUB_MESSAGES = (MESSAGE, HELPER_MESSAGE)
+"""What a stubbed reference (or a private helper only references use) raises, by ``{name}``."""
 
 
 def package_dir():

@@ -28,7 +28,7 @@ from jupyter_core.utils import run_sync
 from nbclient import NotebookClient
 from nbclient.exceptions import DeadKernelError
 
-from . import prelude, sandbox
+from . import edition, prelude, sandbox
 
 _TIMEOUT = "Q1GradeTimeout"
 _PRELUDE = open(prelude.__file__, encoding="utf-8").read()
@@ -474,17 +474,25 @@ def _result(cell):
 
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_.]{0,80}"
-_REASONS = (  # what the prelude says, as the grader repeats it: names and line numbers only
-    re.compile(r"not written yet \(raises NotImplementedError\)"),
-    re.compile(rf"`{_NAME}` is not defined in the notebook"),
-    re.compile(rf"`{_NAME}` is a {_NAME}, not a function"),
-    re.compile(  # edition.MESSAGE and edition.HELPER_MESSAGE, raised by the student edition
-        rf"raised RuntimeError: `{_NAME}` is not available while grading: (it is what this "
-        rf"exercise asks you to write|only what this exercise asks you to write uses it)"
-        rf"( \(line [0-9]{{1,6}}\))?"
-    ),
+_LINE = r"( \(line [0-9]{1,6}\))?"
+
+
+def _sentence(template):
+    """A regex for a ``str.format`` sentence whose fields may hold any name."""
+    return re.sub(r"\\\{[a-z_]+\\\}", lambda _: _NAME, re.escape(template))
+
+
+# The fixed sentences of the prelude and of the student edition's stubs: names and lines only.
+_REASONS = tuple(
+    re.compile(pattern)
+    for pattern in (
+        _sentence(prelude.NOT_WRITTEN),
+        _sentence(prelude.NOT_DEFINED),
+        _sentence(prelude.NOT_CALLABLE),
+        *(f"raised RuntimeError: {_sentence(m)}{_LINE}" for m in edition.STUB_MESSAGES),
+    )
 )
-_RAISED = re.compile(rf"raised ({_NAME})(?:: .*?)?( \(line [0-9]{{1,6}}\))?", re.DOTALL)
+_RAISED = re.compile(rf"raised ({_NAME})(?:: .*?)?{_LINE}", re.DOTALL)
 
 
 def _reported(reason):
@@ -500,8 +508,8 @@ def _reported(reason):
     raised = _RAISED.fullmatch(reason)
     if raised:
         return f"raised {raised.group(1)}{raised.group(2) or ''}"
-    if reason.startswith("returned a value the grader cannot read as data"):
-        return "returned a value the grader cannot read as data"
+    if reason.startswith(prelude.UNREADABLE):
+        return prelude.UNREADABLE
     return "failed"
 
 

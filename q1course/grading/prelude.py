@@ -123,6 +123,13 @@ def decode(data, live=False):
     raise ValueError(f"unknown tagged value with keys {sorted(data)}")
 
 
+# The fixed sentences a failed call reports; the grader repeats these whole (kernel._reported).
+NOT_WRITTEN = "not written yet (raises NotImplementedError)"
+NOT_DEFINED = "`{name}` is not defined in the notebook"
+NOT_CALLABLE = "`{name}` is a {kind}, not a function"
+UNREADABLE = "returned a value the grader cannot read as data"
+
+
 def _user_ns():
     return get_ipython().user_ns  # noqa: F821 - defined inside IPython kernels
 
@@ -131,12 +138,12 @@ def _target(name):
     """The student's callable ``name``, or a ``missing`` payload explaining why there is none."""
     namespace = _user_ns()
     if name not in namespace:
-        return None, {"status": "missing", "reason": f"`{name}` is not defined in the notebook"}
+        return None, {"status": "missing", "reason": NOT_DEFINED.format(name=name)}
     target = namespace[name]
     if not callable(target):
         return None, {
             "status": "missing",
-            "reason": f"`{name}` is a {type(target).__name__}, not a function",
+            "reason": NOT_CALLABLE.format(name=name, kind=type(target).__name__),
         }
     return target, None
 
@@ -156,7 +163,7 @@ def _invoke(target, args, keep=None):
         frames = traceback.extract_tb(error.__traceback__)
         where = f" (line {frames[-1].lineno})" if frames else ""
         if isinstance(error, NotImplementedError):
-            reason = "not written yet (raises NotImplementedError)"
+            reason = NOT_WRITTEN
         else:
             message = str(error)[:200]
             reason = f"raised {type(error).__name__}{': ' + message if message else ''}{where}"
@@ -167,7 +174,7 @@ def _invoke(target, args, keep=None):
         except (TypeError, ValueError) as error:
             payload = {
                 "status": "error",
-                "reason": f"returned a value the grader cannot read as data ({error})",
+                "reason": f"{UNREADABLE} ({error})",
             }
     payload["seconds"] = time.perf_counter() - started
     return payload
